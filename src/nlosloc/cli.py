@@ -1,0 +1,164 @@
+"""Command line: ``nlosloc``.
+
+Examples
+--------
+    nlosloc scenes
+    nlosloc simulate chamber:4 --out sessions/chamber4 --plot
+    nlosloc simulate my_room.toml --out sessions/room
+    nlosloc demo
+
+Exit status: 0 on success, 2 on bad input (a one-line message names the file
+and the problem), 1 on an unexpected internal error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from nlosloc import __version__
+from nlosloc.errors import NlosError
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="nlosloc",
+        description="Find a sound source around the corner (simulate, inspect, localize).",
+        epilog="examples:\n  nlosloc scenes\n  nlosloc simulate chamber:4 --out out/ch4 --plot\n"
+        "  nlosloc demo --out nlosloc-demo",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    p.add_argument("--version", action="version", version=f"nlosloc {__version__}")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+
+    sub.add_parser("scenes", help="list the built-in scenes, one line each")
+
+    s = sub.add_parser(
+        "simulate",
+        help="simulate a session from a scene",
+        description="Simulate a session (audio, SLAM poses, depth scans, detections) from a "
+        "scene: a built-in name (see `nlosloc scenes`; NAME:K picks target position K) or a TOML file.",
+        epilog="example: nlosloc simulate chamber:9 --out out/ch9 --plot",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    s.add_argument("scene", help="built-in scene name, NAME:K, or a scene TOML file")
+    s.add_argument("--out", required=True, type=Path, help="session folder to write")
+    s.add_argument("--plot", action="store_true", help="also draw scene.png (scene and signals)")
+    s.add_argument("--seed", type=int, default=None, help="override the scene's random seed")
+
+    d = sub.add_parser(
+        "demo",
+        help="the main job: simulate the built-in chamber experiment and draw it",
+        description="Simulate the chamber experiment (all nine target positions), write each "
+        "session and a picture of it, and print a summary table.",
+    )
+    d.add_argument("--out", type=Path, default=Path("nlosloc-demo"), help="output folder")
+    d.add_argument("--positions", default="1-9", help="positions to run, e.g. 1-9 or 2,5,9")
+    return p
+
+
+def main(argv=None) -> int:
+    """Entry point; returns the exit status."""
+    args = _parser().parse_args(argv)
+    if args.command is None:
+        _parser().print_help()
+        return 0
+    try:
+        if args.command == "scenes":
+            return _cmd_scenes()
+        if args.command == "simulate":
+            return _cmd_simulate(args)
+        if args.command == "demo":
+            return _cmd_demo(args)
+    except NlosError as e:
+        print(f"nlosloc: error: {e}", file=sys.stderr)
+        return 2
+    except OSError as e:
+        print(f"nlosloc: error: {e.filename or ''}: {e.strerror or e}", file=sys.stderr)
+        return 2
+    return 0
+
+
+def _cmd_scenes() -> int:
+    from nlosloc.scene import builtin_scene_names, describe_builtin
+
+    for name in builtin_scene_names():
+        print(f"{name:10s} {describe_builtin(name)}")
+    return 0
+
+
+def _simulate_to(scene_spec: str, out: Path, plot: bool, seed=None, quiet=False):
+    import dataclasses
+
+    from nlosloc.io import write_session
+    from nlosloc.scene import load_scene
+    from nlosloc.simulate import simulate, truth_paths_jsonl
+
+    scene = load_scene(scene_spec)
+    if seed is not None:
+        if seed < 0:
+            raise NlosError(f"--seed: expected a non-negative integer, got {seed}")
+        scene = dataclasses.replace(scene, seed=seed)
+    sim = simulate(scene)
+    write_session(sim.session, out, extra_files={"truth_paths.jsonl": truth_paths_jsonl(sim)})
+    fig = None
+    if plot:
+        from nlosloc.plot import save_simulation_figure
+
+        fig = save_simulation_figure(sim, out / "scene.png")
+    if not quiet:
+        print(f"wrote session {out} ({len(scene.events)} events, {sim.session.audio.shape[1]} mics, "
+              f"{sim.session.audio.shape[0] / scene.sample_rate:.2f} s)")
+        if fig:
+            print(f"wrote figure {fig}")
+    return sim
+
+
+def _cmd_simulate(args) -> int:
+    _simulate_to(args.scene, args.out, args.plot, args.seed)
+    return 0
+
+
+def _parse_positions(text: str) -> list[int]:
+    out = []
+    try:
+        for part in text.split(","):
+            a, _, b = part.partition("-")
+            out += list(range(int(a), int(b) + 1)) if b else [int(a)]
+    except ValueError:
+        raise NlosError(f"--positions: expected e.g. 1-9 or 2,5,9, got {text!r}") from None
+    if not out or min(out) < 1 or max(out) > 9:
+        raise NlosError(f"--positions: expected numbers in 1..9, got {text!r}")
+    return out
+
+
+def _cmd_demo(args) -> int:
+    import numpy as np
+    from rich.console import Console
+    from rich.progress import track
+    from rich.table import Table
+
+    from nlosloc.world import nlos_angle
+
+    positions = _parse_positions(args.positions)
+    console = Console()
+    table = Table(title="nlosloc demo: the chamber experiment (simulated)")
+    for col in ("pos", "NLOS angle", "first arrival", "paths to centre", "session"):
+        table.add_column(col)
+    for k in track(positions, description="simulating chamber positions", console=console):
+        out = args.out / f"chamber-{k}"
+        sim = _simulate_to(f"chamber:{k}", out, plot=True, quiet=True)
+        world = sim.scene.world()
+        edge = min(world.edges, key=lambda e: np.hypot(*(e.apex - np.array([2.0, 0.5]))))
+        rec = sim.events[0]
+        ang = np.degrees(nlos_angle(edge, rec.pose[:2], rec.source[:2]))
+        first = min(rec.centre_paths, key=lambda p: p.length)
+        table.add_row(str(k), f"{ang:+.0f} deg", first.kind, str(len(rec.centre_paths)), str(out))
+    console.print(table)
+    console.print(f"sessions and figures (scene.png in each) are in {args.out}/")
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,158 @@
+"""Figures. Every function takes ``ax=None`` and returns the axes it drew on.
+
+matplotlib is imported lazily, so the numeric core never pulls it in.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+_KIND_STYLE = {
+    "direct": ("tab:green", "-"),
+    "reflection": ("tab:blue", "-"),
+    "diffraction": ("tab:red", "-"),
+    "reflection-diffraction": ("tab:purple", "--"),
+    "diffraction-reflection": ("tab:orange", "--"),
+}
+
+
+def _axes(ax, **fig_kw):
+    import matplotlib.pyplot as plt
+
+    if ax is None:
+        _, ax = plt.subplots(**fig_kw)
+    return ax
+
+
+def plot_scene(sim, ax=None, event: int = 0, max_paths: int = 8):
+    """Plan view of a simulation: walls, edges, robot, array, camera view, targets, paths.
+
+    Parameters
+    ----------
+    sim : nlosloc.simulate.Simulation
+    ax : matplotlib axes, optional
+    event : int
+        Whose paths (to the array centre) are drawn.
+    max_paths : int
+        Draw at most this many paths, earliest first.
+
+    Returns
+    -------
+    matplotlib axes
+    """
+    from matplotlib.patches import Polygon, Wedge
+
+    ax = _axes(ax, figsize=(7, 6))
+    scene = sim.scene
+    world = scene.world()
+    for wall in scene.walls:
+        out = wall.outline()
+        if wall.thickness == 0:
+            ax.plot(out[:, 0], out[:, 1], color="0.2", lw=3, solid_capstyle="butt")
+        else:
+            ax.add_patch(Polygon(out, closed=True, fc="0.75", ec="0.2", lw=1))
+    apex = np.array([e.apex for e in world.edges]).reshape(-1, 2)
+    ax.plot(apex[:, 0], apex[:, 1], "k^", ms=6, label="diffracting edges")
+
+    traj = sim.true_poses
+    ax.plot(traj[:, 0], traj[:, 1], color="0.5", lw=1, ls=":", label="robot path")
+    rec = sim.events[event]
+    x, y, yaw = rec.pose
+    cam = scene.camera
+    a0 = np.degrees(yaw + cam.yaw - 0.5 * cam.fov)
+    ax.add_patch(
+        Wedge((x, y), cam.max_range, a0, a0 + np.degrees(cam.fov), fc="gold", alpha=0.12, ec="none")
+    )
+    ax.plot(rec.mics[:, 0], rec.mics[:, 1], "o", color="k", ms=2)
+    ax.annotate(
+        "", xy=(x + 0.4 * np.cos(yaw), y + 0.4 * np.sin(yaw)), xytext=(x, y),
+        arrowprops={"arrowstyle": "->", "color": "k"},
+    )
+    if len(scene.positions):
+        for i, p in enumerate(scene.positions, start=1):
+            ax.plot(*p, "o", mfc="none", mec="0.4", ms=7)
+            ax.annotate(str(i), p, textcoords="offset points", xytext=(5, 3), fontsize=8, color="0.3")
+    ev = np.array([e.position[:2] for e in scene.events])
+    ax.plot(ev[:, 0], ev[:, 1], "*", color="tab:red", ms=12, label="target")
+
+    c = scene.speed_of_sound
+    seen = set()
+    for p in sorted(rec.centre_paths, key=lambda p: p.length)[:max_paths]:
+        if p.vertical != "none":
+            continue
+        color, ls = _KIND_STYLE.get(p.kind, ("0.5", "-"))
+        label = p.kind if p.kind not in seen else None
+        seen.add(p.kind)
+        ax.plot(p.points[:, 0], p.points[:, 1], color=color, ls=ls, lw=1, alpha=0.8, label=label)
+        ax.annotate(
+            f"{p.delay(c) * 1e3:.1f} ms", p.points[-2], fontsize=7, color=color,
+            textcoords="offset points", xytext=(3, -8),
+        )
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title(f"{scene.name}: event {event} at t = {rec.t:.2f} s")
+    ax.legend(loc="best", fontsize=7)
+    return ax
+
+
+def plot_signals(sim, ax=None, event: int = 0, channels=None, window: float = 0.03):
+    """Microphone signals around one event, each path's arrival marked.
+
+    Parameters
+    ----------
+    sim : nlosloc.simulate.Simulation
+    ax : matplotlib axes, optional
+    event : int
+    channels : list of int, optional
+        Default: all.
+    window : float
+        Seconds shown after the first arrival.
+
+    Returns
+    -------
+    matplotlib axes
+    """
+    ax = _axes(ax, figsize=(8, 6))
+    s = sim.session
+    rec = sim.events[event]
+    c = sim.scene.speed_of_sound
+    channels = range(s.audio.shape[1]) if channels is None else channels
+    first = min(p.length for ps in rec.paths for p in ps) / c + rec.t
+    t0 = first - 0.002
+    n0 = int(max(t0 * s.sample_rate, 0))
+    n1 = int(min((first + window) * s.sample_rate, len(s.audio)))
+    t = np.arange(n0, n1) / s.sample_rate
+    seg = s.audio[n0:n1]
+    scale = 1.2 * np.max(np.abs(seg)) if seg.size and np.max(np.abs(seg)) > 0 else 1.0
+    seen = set()
+    for row, m in enumerate(channels):
+        ax.plot((t - rec.t) * 1e3, seg[:, m] / scale + row, color="k", lw=0.6)
+        for p in rec.paths[m]:
+            ta = rec.t + p.delay(c)
+            if t0 <= ta <= t[-1] and p.vertical == "none":
+                color, ls = _KIND_STYLE.get(p.kind, ("0.5", "-"))
+                label = p.kind if p.kind not in seen else None
+                seen.add(p.kind)
+                ax.plot([(ta - rec.t) * 1e3] * 2, [row - 0.45, row + 0.45], color=color, ls=ls, lw=1, label=label)
+    ax.set_yticks(range(len(list(channels))), [f"mic {m}" for m in channels])
+    ax.set_xlabel("time after emission (ms)")
+    ax.set_title(f"{sim.scene.name}: event {event}, signals with path arrivals")
+    ax.legend(loc="upper right", fontsize=7)
+    return ax
+
+
+def save_simulation_figure(sim, path, event: int = 0):
+    """Write the scene and the signals of one event side by side to an image file."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(15, 6.5), gridspec_kw={"width_ratios": [1, 1.1]})
+    plot_scene(sim, ax=a1, event=event)
+    plot_signals(sim, ax=a2, event=event)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -1,0 +1,328 @@
+"""Sound paths from a point source to a receiver in a world of vertical walls.
+
+Paths are found in plan and lifted to 3-D: walls are infinite and vertical, so
+a path unfolded about its wall reflections is a straight line whose length is
+sqrt(L_plan^2 + dz^2). Floor and ceiling reflections are vertical image
+sources (z -> -z, z -> 2H - z) that multiply every plan path.
+
+Kinds of path (each leg checked against every face for occlusion):
+
+- ``direct``: unobstructed line of sight, amplitude 1/R;
+- ``reflection``: specular image sources up to a given order, each
+  reflection point inside its face, amplitude prod(R_f)/R;
+- ``diffraction``: first-order edge diffraction at every exposed convex edge
+  (rendered with BTM, see :mod:`nlosloc.propagation.btm`);
+- ``reflection-diffraction`` and ``diffraction-reflection``: a wall then an
+  edge, or an edge then a wall (total order 2).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from nlosloc.geometry import cross2, mirror_point
+from nlosloc.propagation.btm import WedgeGeometry
+from nlosloc.world import Edge, World
+
+
+@dataclass(frozen=True)
+class PathConfig:
+    """Which paths to look for.
+
+    Attributes
+    ----------
+    reflection_order : int
+        Highest order of pure specular reflection (0 = none).
+    diffraction : bool
+        First-order edge diffraction.
+    combined : bool
+        Edge-then-wall and wall-then-edge paths (order 2).
+    floor_reflection : float or None
+        Pressure reflection coefficient of the floor (z = 0), None for no floor.
+    ceiling_height : float or None
+        Height of the ceiling, metres, None for no ceiling.
+    ceiling_reflection : float
+        Pressure reflection coefficient of the ceiling.
+    """
+
+    reflection_order: int = 2
+    diffraction: bool = True
+    combined: bool = True
+    floor_reflection: float | None = None
+    ceiling_height: float | None = None
+    ceiling_reflection: float = 0.0
+
+
+@dataclass(frozen=True)
+class Path:
+    """One sound path from source to receiver.
+
+    Attributes
+    ----------
+    kind : str
+        ``direct``, ``reflection``, ``diffraction``, ``reflection-diffraction``
+        or ``diffraction-reflection``.
+    points : (K, 2) array
+        Plan polyline from source to receiver through every reflection and
+        diffraction point, metres.
+    length : float
+        3-D length of the path (for diffraction, the shortest path over the
+        edge), metres.
+    gain : float
+        Product of the reflection coefficients met (walls, floor, ceiling).
+    vertical : str
+        ``none``, ``floor`` or ``ceiling``.
+    elevation : float
+        Elevation of the arrival at the receiver, radians (negative from below).
+    faces : tuple of int
+        Faces reflected from, in order.
+    edge : int or None
+        Index of the diffracting edge in :attr:`World.edges`.
+    wedge : WedgeGeometry or None
+        Source and receiver about the edge (sources mirrored in the walls met
+        before it, receivers in the walls met after it).
+    """
+
+    kind: str
+    points: np.ndarray
+    length: float
+    gain: float
+    vertical: str = "none"
+    elevation: float = 0.0
+    faces: tuple[int, ...] = field(default_factory=tuple)
+    edge: int | None = None
+    wedge: WedgeGeometry | None = None
+
+    @property
+    def order(self) -> int:
+        """Number of wall reflections and edge diffractions (floor and ceiling excluded)."""
+        return len(self.faces) + (self.edge is not None)
+
+    def delay(self, c: float) -> float:
+        """Propagation time along the path, seconds."""
+        return self.length / c
+
+    def azimuth(self) -> float:
+        """Plan direction the sound arrives from, as seen at the receiver, radians."""
+        d = self.points[-2] - self.points[-1]
+        return float(np.arctan2(d[1], d[0]))
+
+
+def _front(world: World, f: int, p) -> float:
+    """Signed distance of plan point ``p`` in front of face ``f``, metres."""
+    return float((np.asarray(p, float) - world.faces_a[f]) @ world.normals[f])
+
+
+def _cross_face(world: World, f: int, p, q):
+    """Point where segment ``p -> q`` crosses face ``f`` (inside its extent), else None."""
+    a, b = world.faces_a[f], world.faces_b[f]
+    d, e = q - p, b - a
+    den = cross2(d, e)
+    if abs(den) < 1e-15:
+        return None
+    w = a - p
+    s = cross2(w, e) / den
+    u = cross2(w, d) / den
+    if not (0.0 < s < 1.0 and -1e-12 <= u <= 1.0 + 1e-12):
+        return None
+    return p + s * d
+
+
+def _legs_clear(world: World, points) -> bool:
+    """Whether every leg of a plan polyline is unobstructed."""
+    return not any(world.blocked(points[i], points[i + 1]) for i in range(len(points) - 1))
+
+
+def _trace_images(world: World, images, faces, receiver):
+    """Back-trace an image-source chain to its reflection points.
+
+    Returns the plan polyline source -> reflection points -> receiver, or None
+    when a reflection point falls off its face or the receiver is behind it.
+    """
+    pts = [receiver]
+    target = receiver
+    for img, f in zip(images[:0:-1], faces[::-1], strict=True):
+        if _front(world, f, target) <= 0:
+            return None
+        hit = _cross_face(world, f, target, img)
+        if hit is None:
+            return None
+        pts.append(hit)
+        target = hit
+    pts.append(images[0])
+    return np.array(pts[::-1])
+
+
+def plan_image_paths(world: World, source, receiver, order: int):
+    """Direct and specular plan paths by image sources.
+
+    Parameters
+    ----------
+    world : World
+    source, receiver : (2,) arrays
+        Plan positions, metres.
+    order : int
+        Highest reflection order.
+
+    Returns
+    -------
+    list of (points, plan_length, gain, faces)
+    """
+    source = np.asarray(source, float)
+    receiver = np.asarray(receiver, float)
+    out = []
+    if not world.blocked(source, receiver):
+        out.append((np.array([source, receiver]), float(np.hypot(*(receiver - source))), 1.0, ()))
+    frontier = [([source], ())]
+    for _ in range(order):
+        nxt = []
+        for images, faces in frontier:
+            for f in range(world.n_faces):
+                if faces and faces[-1] == f:
+                    continue
+                if _front(world, f, images[-1]) <= 0:
+                    continue
+                img = mirror_point(images[-1], world.faces_a[f], world.faces_b[f])
+                chain = (images + [img], faces + (f,))
+                nxt.append(chain)
+                pts = _trace_images(world, chain[0], chain[1], receiver)
+                if pts is None or not _legs_clear(world, pts):
+                    continue
+                gain = float(np.prod(world.reflection[list(chain[1])]))
+                out.append((pts, float(np.hypot(*(receiver - img))), gain, chain[1]))
+        frontier = nxt
+    return out
+
+
+def _wedge_coords(edge: Edge, s_eff, r_eff, dz):
+    """WedgeGeometry for (possibly mirrored) source and receiver points, or None."""
+    th = edge.theta(np.array([s_eff, r_eff]))
+    rad = edge.radius(np.array([s_eff, r_eff]))
+    tol = 1e-9
+    if np.any(rad < 1e-6) or np.any(th <= tol) or np.any(th >= edge.wedge_angle - tol):
+        return None
+    return WedgeGeometry(float(rad[0]), float(th[0]), float(rad[1]), float(th[1]), dz, edge.wedge_angle)
+
+
+def plan_diffraction_paths(world: World, source, receiver, combined: bool, reflections: bool):
+    """First-order edge paths, and edge/wall combinations of order 2.
+
+    Parameters
+    ----------
+    world : World
+    source, receiver : (2,) arrays
+        Plan positions, metres.
+    combined : bool
+        Also wall-then-edge and edge-then-wall paths.
+    reflections : bool
+        Whether walls reflect at all (combinations need it).
+
+    Returns
+    -------
+    list of (kind, points, edge_index, faces, s_eff, r_eff)
+        ``s_eff``/``r_eff`` are the (mirrored) plan source and receiver seen by the edge.
+    """
+    source = np.asarray(source, float)
+    receiver = np.asarray(receiver, float)
+    out = []
+    for ei, edge in enumerate(world.edges):
+        apex = edge.apex
+        pts = np.array([source, apex, receiver])
+        if _wedge_coords(edge, source, receiver, 0.0) is not None and _legs_clear(world, pts):
+            out.append(("diffraction", pts, ei, (), source, receiver))
+        if not (combined and reflections):
+            continue
+        for f in range(world.n_faces):
+            if f in edge.faces or _front(world, f, apex) <= 1e-9:
+                continue
+            a, b = world.faces_a[f], world.faces_b[f]
+            # wall then edge: source mirrored in the face
+            if _front(world, f, source) > 0:
+                s_img = mirror_point(source, a, b)
+                hit = _cross_face(world, f, apex, s_img)
+                if hit is not None and _wedge_coords(edge, s_img, receiver, 0.0) is not None:
+                    p = np.array([source, hit, apex, receiver])
+                    if _legs_clear(world, p):
+                        out.append(("reflection-diffraction", p, ei, (f,), s_img, receiver))
+            # edge then wall: receiver mirrored in the face
+            if _front(world, f, receiver) > 0:
+                r_img = mirror_point(receiver, a, b)
+                hit = _cross_face(world, f, apex, r_img)
+                if hit is not None and _wedge_coords(edge, source, r_img, 0.0) is not None:
+                    p = np.array([source, apex, hit, receiver])
+                    if _legs_clear(world, p):
+                        out.append(("diffraction-reflection", p, ei, (f,), source, r_img))
+    return out
+
+
+def _vertical_images(z_s: float, cfg: PathConfig):
+    """Vertical image sources: (z of the image, gain, label)."""
+    out = [(z_s, 1.0, "none")]
+    if cfg.floor_reflection is not None:
+        out.append((-z_s, float(cfg.floor_reflection), "floor"))
+    if cfg.ceiling_height is not None:
+        out.append((2.0 * cfg.ceiling_height - z_s, float(cfg.ceiling_reflection), "ceiling"))
+    return out
+
+
+def find_paths(world: World, source, receiver, cfg: PathConfig) -> list[Path]:
+    """All valid paths from a source to a receiver.
+
+    Parameters
+    ----------
+    world : World
+    source, receiver : (3,) arrays
+        Positions ``[x, y, z]`` in the map frame, metres.
+    cfg : PathConfig
+
+    Returns
+    -------
+    list of Path
+        In no particular order; use ``Path.length`` to sort by arrival.
+    """
+    source = np.asarray(source, float)
+    receiver = np.asarray(receiver, float)
+    s2, r2 = source[:2], receiver[:2]
+    z_r = float(receiver[2])
+    specular = plan_image_paths(world, s2, r2, cfg.reflection_order)
+    edges = (
+        plan_diffraction_paths(world, s2, r2, cfg.combined, cfg.reflection_order > 0)
+        if cfg.diffraction
+        else []
+    )
+    paths: list[Path] = []
+    for z_img, vgain, vlabel in _vertical_images(float(source[2]), cfg):
+        dz = z_r - z_img
+        for pts, plan_len, gain, faces in specular:
+            kind = "direct" if not faces else "reflection"
+            paths.append(
+                Path(
+                    kind=kind,
+                    points=pts,
+                    length=float(np.hypot(plan_len, dz)),
+                    gain=gain * vgain,
+                    vertical=vlabel,
+                    elevation=float(np.arctan2(-dz, plan_len)),
+                    faces=faces,
+                )
+            )
+        for kind, pts, ei, faces, s_eff, r_eff in edges:
+            wedge = _wedge_coords(world.edges[ei], s_eff, r_eff, dz)
+            gain = float(np.prod(world.reflection[list(faces)])) if faces else 1.0
+            plan_len = wedge.r_s + wedge.r_r
+            paths.append(
+                Path(
+                    kind=kind,
+                    points=pts,
+                    length=wedge.onset_distance(),
+                    gain=gain * vgain,
+                    vertical=vlabel,
+                    elevation=float(np.arctan2(-dz, plan_len)),
+                    faces=faces,
+                    edge=ei,
+                    wedge=wedge,
+                )
+            )
+    return paths

@@ -1,0 +1,138 @@
+"""Rendering paths into band-limited impulse responses at the sample rate.
+
+A specular path of amplitude A and delay tau becomes A k(n - tau fs), with
+k(x) = sinc(x) w(x / K) a Kaiser-windowed sinc of half-width K samples
+(cut-off at Nyquist, so an integer delay renders as a single sample). A
+diffraction path is first integrated over a fine grid (``oversample`` bins
+per sample, :func:`nlosloc.propagation.btm.btm_fine_response`) and each bin is
+then rendered with the same kernel, so both kinds share one band limit and
+sub-sample timing.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.signal import upfirdn
+
+from nlosloc.propagation.btm import btm_fine_response
+from nlosloc.propagation.paths import Path
+
+
+@dataclass(frozen=True)
+class RenderConfig:
+    """How impulse responses are rendered.
+
+    Attributes
+    ----------
+    half_width : int
+        Half-width K of the windowed-sinc kernel, samples.
+    kaiser_beta : float
+        Kaiser window shape parameter.
+    oversample : int
+        Fine-grid bins per sample for diffraction.
+    diffraction_duration : float
+        Length of each diffraction response kept after its onset, seconds.
+    """
+
+    half_width: int = 16
+    kaiser_beta: float = 8.0
+    oversample: int = 8
+    diffraction_duration: float = 0.01
+
+    def __post_init__(self):
+        if self.half_width < 1 or self.oversample < 1 or self.diffraction_duration <= 0:
+            raise ValueError("half_width, oversample and diffraction_duration must be positive")
+
+
+def sinc_kernel(x, half_width: int, beta: float) -> np.ndarray:
+    """Kaiser-windowed sinc k(x), zero for |x| >= half_width.
+
+    Parameters
+    ----------
+    x : array
+        Offsets in samples.
+    half_width : int
+        K, samples.
+    beta : float
+        Kaiser shape parameter.
+    """
+    x = np.asarray(x, dtype=float)
+    r = np.clip(x / half_width, -1.0, 1.0)
+    w = np.i0(beta * np.sqrt(1.0 - r * r)) / np.i0(beta)
+    return np.where(np.abs(x) < half_width, np.sinc(x) * w, 0.0)
+
+
+def render_impulse(delay: float, amplitude: float, fs: float, cfg: RenderConfig):
+    """Band-limited impulse of ``amplitude`` at ``delay`` seconds.
+
+    Returns
+    -------
+    n0 : int
+        Sample index of the first tap.
+    taps : (2K,) array
+    """
+    d = delay * fs
+    n0 = int(np.floor(d)) - cfg.half_width + 1
+    n = n0 + np.arange(2 * cfg.half_width)
+    return n0, amplitude * sinc_kernel(n - d, cfg.half_width, cfg.kaiser_beta)
+
+
+def render_diffraction(path: Path, fs: float, c: float, cfg: RenderConfig, t_offset: float = 0.0):
+    """Band-limited BTM response of a diffraction path.
+
+    Returns
+    -------
+    n0 : int
+        Sample index of the first tap.
+    taps : (N,) array
+        Impulse response samples, 1/m, times the path's gain.
+    """
+    p = cfg.oversample
+    step = 1.0 / (p * fs)
+    m0, vals = btm_fine_response(path.wedge, c, step, cfg.diffraction_duration, t_offset)
+    # pad in front so the first fine bin sits at a multiple of the oversampling factor
+    m_start = p * (m0 // p)
+    x = np.concatenate([np.zeros(m0 - m_start), vals])
+    k = cfg.half_width
+    kern = sinc_kernel((np.arange(2 * p * k + 1) - p * k) / p, k, cfg.kaiser_beta)
+    y = upfirdn(kern, x, up=1, down=p)
+    return m_start // p - k, path.gain * y
+
+
+def render_paths(paths, fs: float, c: float, cfg: RenderConfig, t_offset: float = 0.0):
+    """Sum of all paths' band-limited responses.
+
+    Parameters
+    ----------
+    paths : list of Path
+    fs : float
+        Sample rate, Hz.
+    c : float
+        Speed of sound, m/s.
+    cfg : RenderConfig
+    t_offset : float
+        Emission time, seconds (may fall between samples).
+
+    Returns
+    -------
+    n0 : int
+        Sample index (from time zero) of the response's first sample.
+    ir : (N,) array
+        Impulse response, pressure per unit source amplitude at 1 m.
+    """
+    parts = []
+    for path in paths:
+        if path.wedge is None:
+            parts.append(render_impulse(t_offset + path.delay(c), path.gain / path.length, fs, cfg))
+        else:
+            parts.append(render_diffraction(path, fs, c, cfg, t_offset))
+    if not parts:
+        return 0, np.zeros(0)
+    n0 = min(p[0] for p in parts)
+    n1 = max(p[0] + len(p[1]) for p in parts)
+    ir = np.zeros(n1 - n0)
+    for start, taps in parts:
+        ir[start - n0 : start - n0 + len(taps)] += taps
+    return n0, ir
