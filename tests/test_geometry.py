@@ -370,7 +370,17 @@ def test_ray_cast_table(origin, angle, a, b, max_range, expected):
 def test_ray_cast_many_angles_inside_box():
     a, b = _box(-1.0, -2.0, 3.0, 2.0)
     angles = np.array(
-        [0.0, PI / 2, PI, -PI / 2, PI / 4, 3 * PI / 4, -PI / 4, math.atan2(2, 3), math.atan2(-1, -1)]
+        [
+            0.0,
+            PI / 2,
+            PI,
+            -PI / 2,
+            PI / 4,
+            3 * PI / 4,
+            -PI / 4,
+            math.atan2(2, 3),
+            math.atan2(-1, -1),
+        ]
     )
     expected = [3.0, 2.0, 1.0, 2.0, 2.0 * SQ2, SQ2, 2.0 * SQ2, math.sqrt(13.0), SQ2]
     r = ray_cast((0.0, 0.0), angles, a, b)

@@ -38,7 +38,8 @@ def _parser() -> argparse.ArgumentParser:
         "simulate",
         help="simulate a session from a scene",
         description="Simulate a session (audio, SLAM poses, depth scans, detections) from a "
-        "scene: a built-in name (see `nlosloc scenes`; NAME:K picks target position K) or a TOML file.",
+        "scene: a built-in name (see `nlosloc scenes`; NAME:K picks target position K) "
+        "or a TOML file.",
         epilog="example: nlosloc simulate chamber:9 --out out/ch9 --plot",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
@@ -55,6 +56,17 @@ def _parser() -> argparse.ArgumentParser:
     )
     d.add_argument("--out", type=Path, default=Path("nlosloc-demo"), help="output folder")
     d.add_argument("--positions", default="1-9", help="positions to run, e.g. 1-9 or 2,5,9")
+
+    b = sub.add_parser(
+        "bench",
+        help="measure the simulator's speed and its scaling",
+        description="Time the simulation of the built-in chamber session (8 mics, 3 clicks, "
+        "2 s at 48 kHz) and how it grows with the reflection order and the number of microphones.",
+    )
+    b.add_argument("--repeat", type=int, default=3, help="runs per configuration (best kept)")
+    b.add_argument(
+        "--json", type=Path, default=None, help="also write the figures to this JSON file"
+    )
     return p
 
 
@@ -71,6 +83,8 @@ def main(argv=None) -> int:
             return _cmd_simulate(args)
         if args.command == "demo":
             return _cmd_demo(args)
+        if args.command == "bench":
+            return _cmd_bench(args)
     except NlosError as e:
         print(f"nlosloc: error: {e}", file=sys.stderr)
         return 2
@@ -108,8 +122,10 @@ def _simulate_to(scene_spec: str, out: Path, plot: bool, seed=None, quiet=False)
 
         fig = save_simulation_figure(sim, out / "scene.png")
     if not quiet:
-        print(f"wrote session {out} ({len(scene.events)} events, {sim.session.audio.shape[1]} mics, "
-              f"{sim.session.audio.shape[0] / scene.sample_rate:.2f} s)")
+        print(
+            f"wrote session {out} ({len(scene.events)} events, {sim.session.audio.shape[1]} mics, "
+            f"{sim.session.audio.shape[0] / scene.sample_rate:.2f} s)"
+        )
         if fig:
             print(f"wrote figure {fig}")
     return sim
@@ -157,6 +173,48 @@ def _cmd_demo(args) -> int:
         table.add_row(str(k), f"{ang:+.0f} deg", first.kind, str(len(rec.centre_paths)), str(out))
     console.print(table)
     console.print(f"sessions and figures (scene.png in each) are in {args.out}/")
+    return 0
+
+
+def _cmd_bench(args) -> int:
+    import json
+
+    from rich.console import Console
+    from rich.progress import Progress
+    from rich.table import Table
+
+    from nlosloc.bench import bench_simulate
+
+    if args.repeat < 1:
+        raise NlosError(f"--repeat: expected a positive integer, got {args.repeat}")
+    console = Console()
+    with Progress(console=console, transient=True) as bar:
+        task = bar.add_task("timing the simulator", total=None)
+        res = bench_simulate(
+            repeat=args.repeat, progress=lambda d, t: bar.update(task, completed=d, total=t)
+        )
+    b = res["baseline"]
+    console.print(
+        f"simulate {res['scene']} ({b['mics']} mics, {b['events']} clicks, "
+        f"{b['audio_seconds']:g} s "
+        f"at {b['sample_rate'] / 1000:g} kHz, reflection order {b['reflection_order']}): "
+        f"[bold]{b['seconds']:.3f} s[/bold] (target < 1 s)"
+    )
+    t1 = Table(title="time vs reflection order (8 mics)")
+    t1.add_column("order")
+    t1.add_column("seconds")
+    for r in res["by_order"]:
+        t1.add_row(str(r["reflection_order"]), f"{r['seconds']:.3f}")
+    t2 = Table(title="time vs microphones (scene's order)")
+    t2.add_column("mics")
+    t2.add_column("seconds")
+    for r in res["by_mics"]:
+        t2.add_row(str(r["mics"]), f"{r['seconds']:.3f}")
+    console.print(t1)
+    console.print(t2)
+    if args.json:
+        args.json.write_text(json.dumps(res, indent=2))
+        console.print(f"wrote {args.json}")
     return 0
 
 

@@ -228,8 +228,8 @@ def offset_polyline(points, thickness: float) -> np.ndarray:
     Returns
     -------
     numpy.ndarray
-        ``(2V, 2)`` polygon, counter-clockwise: the left offset forward, then
-        the right offset backward.
+        ``(2V, 2)`` polygon, counter-clockwise (the left offset and the right
+        offset, joined at both ends).
     """
     pts = np.asarray(points, dtype=float)
     h = 0.5 * thickness

@@ -136,7 +136,9 @@ def write_session(session: Session, folder: str | Path, extra_files: dict | None
         f"start_time = {_fmt(session.start_time)}",
         "",
         "[array]",
-        "positions = [" + ", ".join(_toml_value([float(v) for v in p]) for p in session.array) + "]",
+        "positions = ["
+        + ", ".join(_toml_value([float(v) for v in p]) for p in session.array)
+        + "]",
         "",
         "[camera]",
         f"max_range = {_fmt(session.max_range)}",
@@ -239,7 +241,12 @@ def read_session(folder: str | Path) -> Session:
     array_t = _req(data, "array", manifest, "")
     camera_t = _req(data, "camera", manifest, "")
     env_t = data.get("environment", {})
-    for name, t in (("audio", audio_t), ("array", array_t), ("camera", camera_t), ("environment", env_t)):
+    for name, t in (
+        ("audio", audio_t),
+        ("array", array_t),
+        ("camera", camera_t),
+        ("environment", env_t),
+    ):
         if not isinstance(t, dict):
             _fail(manifest, f"[{name}]: expected a table")
     audio_name = _req(audio_t, "file", manifest, "audio.")
@@ -250,10 +257,15 @@ def read_session(folder: str | Path) -> Session:
     except (TypeError, ValueError):
         _fail(manifest, "array.positions: expected a list of [x, y, z] numbers")
     if array.ndim != 2 or array.shape[1] != 3 or len(array) < 2:
-        _fail(manifest, f"array.positions: expected at least two [x, y, z] rows, got shape {array.shape}")
+        _fail(
+            manifest,
+            f"array.positions: expected at least two [x, y, z] rows, got shape {array.shape}",
+        )
     if not np.all(np.isfinite(array)):
         _fail(manifest, "array.positions: expected finite numbers")
-    max_range = _number(_req(camera_t, "max_range", manifest, "camera."), manifest, "camera.max_range", 0, True)
+    max_range = _number(
+        _req(camera_t, "max_range", manifest, "camera."), manifest, "camera.max_range", 0, True
+    )
     p_detect = camera_t.get("p_detect")
     if p_detect is not None:
         p_detect = _number(p_detect, manifest, "camera.p_detect", 0)
@@ -290,7 +302,11 @@ def _read_audio(path: Path, n_mics: int):
     except (sf.LibsndfileError, RuntimeError) as e:
         _fail(path, f"unreadable audio: {e}")
     if audio.shape[1] != n_mics:
-        _fail(path, f"expected {n_mics} channels (one per microphone in array.positions), got {audio.shape[1]}")
+        _fail(
+            path,
+            f"expected {n_mics} channels (one per microphone in array.positions), "
+            f"got {audio.shape[1]}",
+        )
     if fs < 8000:
         _fail(path, f"sample rate {fs} Hz is too low: expected at least 8000 Hz")
     if len(audio) == 0:

@@ -65,13 +65,17 @@ def plot_scene(sim, ax=None, event: int = 0, max_paths: int = 8):
     )
     ax.plot(rec.mics[:, 0], rec.mics[:, 1], "o", color="k", ms=2)
     ax.annotate(
-        "", xy=(x + 0.4 * np.cos(yaw), y + 0.4 * np.sin(yaw)), xytext=(x, y),
+        "",
+        xy=(x + 0.4 * np.cos(yaw), y + 0.4 * np.sin(yaw)),
+        xytext=(x, y),
         arrowprops={"arrowstyle": "->", "color": "k"},
     )
     if len(scene.positions):
         for i, p in enumerate(scene.positions, start=1):
             ax.plot(*p, "o", mfc="none", mec="0.4", ms=7)
-            ax.annotate(str(i), p, textcoords="offset points", xytext=(5, 3), fontsize=8, color="0.3")
+            ax.annotate(
+                str(i), p, textcoords="offset points", xytext=(5, 3), fontsize=8, color="0.3"
+            )
     ev = np.array([e.position[:2] for e in scene.events])
     ax.plot(ev[:, 0], ev[:, 1], "*", color="tab:red", ms=12, label="target")
 
@@ -85,8 +89,12 @@ def plot_scene(sim, ax=None, event: int = 0, max_paths: int = 8):
         seen.add(p.kind)
         ax.plot(p.points[:, 0], p.points[:, 1], color=color, ls=ls, lw=1, alpha=0.8, label=label)
         ax.annotate(
-            f"{p.delay(c) * 1e3:.1f} ms", p.points[-2], fontsize=7, color=color,
-            textcoords="offset points", xytext=(3, -8),
+            f"{p.delay(c) * 1e3:.1f} ms",
+            p.points[-2],
+            fontsize=7,
+            color=color,
+            textcoords="offset points",
+            xytext=(3, -8),
         )
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
@@ -134,7 +142,14 @@ def plot_signals(sim, ax=None, event: int = 0, channels=None, window: float = 0.
                 color, ls = _KIND_STYLE.get(p.kind, ("0.5", "-"))
                 label = p.kind if p.kind not in seen else None
                 seen.add(p.kind)
-                ax.plot([(ta - rec.t) * 1e3] * 2, [row - 0.45, row + 0.45], color=color, ls=ls, lw=1, label=label)
+                ax.plot(
+                    [(ta - rec.t) * 1e3] * 2,
+                    [row - 0.45, row + 0.45],
+                    color=color,
+                    ls=ls,
+                    lw=1,
+                    label=label,
+                )
     ax.set_yticks(range(len(list(channels))), [f"mic {m}" for m in channels])
     ax.set_xlabel("time after emission (ms)")
     ax.set_title(f"{sim.scene.name}: event {event}, signals with path arrivals")

@@ -346,7 +346,8 @@ def builtin_scene_text(name: str) -> str:
     """TOML text of a built-in scene."""
     if name not in builtin_scene_names():
         raise SceneError(
-            f"unknown scene {name!r}: expected a TOML file or one of {', '.join(builtin_scene_names())}"
+            f"unknown scene {name!r}: expected a TOML file or one of "
+            f"{', '.join(builtin_scene_names())}"
         )
     return (resources.files("nlosloc") / "scenes" / f"{name}.toml").read_text()
 
@@ -511,7 +512,10 @@ def _array(t: _Table) -> np.ndarray:
     phi2 = phi + np.pi / n
     ring2 = np.column_stack([radius * np.cos(phi2), radius * np.sin(phi2)])
     return np.vstack(
-        [np.column_stack([ring, np.full(n, heights[0])]), np.column_stack([ring2, np.full(n, heights[1])])]
+        [
+            np.column_stack([ring, np.full(n, heights[0])]),
+            np.column_stack([ring2, np.full(n, heights[1])]),
+        ]
     )
 
 
@@ -571,10 +575,14 @@ def _events(root: _Table, position):
     height = tgt.number("height", 1.0, lo=0)
     if position is None and "position" in tgt.data:
         v = tgt.data["position"]
-        position = v if isinstance(v, int) and not isinstance(v, bool) else tgt.array("position", 2)[0]
+        position = (
+            v if isinstance(v, int) and not isinstance(v, bool) else tgt.array("position", 2)[0]
+        )
     if isinstance(position, int):
         if not 1 <= position <= len(positions):
-            tgt.fail("position", f"expected a position number in 1..{len(positions)}, got {position}")
+            tgt.fail(
+                "position", f"expected a position number in 1..{len(positions)}, got {position}"
+            )
         where = positions[position - 1]
     elif position is not None:
         where = np.asarray(position, float)

@@ -13,8 +13,8 @@ def clicker_pulse(fs: float) -> np.ndarray:
     """A mechanical clicker: a sharp attack exciting three damped resonances.
 
     Resonances at 2.3, 4.1 and 6.4 kHz with decay times of 0.5, 0.35 and
-    0.25 ms, a 50 µs raised-cosine attack; 4 ms long. Its energy lies mostly
-    between 1.5 and 8 kHz.
+    0.25 ms, a 50 µs raised-cosine attack; 4 ms long. 90 % of its energy lies
+    between 0.5 and 9 kHz (half of it below 2.3 kHz).
 
     Parameters
     ----------

@@ -167,7 +167,9 @@ def _slam_poses(true_poses, t, scene: Scene, rng) -> np.ndarray:
     out = true_poses.copy()
     if sl.drift > 0:
         dt = np.diff(t, prepend=t[0])
-        out[:, :2] += np.cumsum(rng.normal(0, 1, (len(t), 2)) * sl.drift * np.sqrt(dt)[:, None], axis=0)
+        out[:, :2] += np.cumsum(
+            rng.normal(0, 1, (len(t), 2)) * sl.drift * np.sqrt(dt)[:, None], axis=0
+        )
     if sl.position_noise > 0:
         out[:, :2] += rng.normal(0.0, sl.position_noise, (len(t), 2))
     if sl.yaw_noise > 0:
@@ -191,7 +193,9 @@ def _scans(scene: Scene, world: World, rng_scan, rng_det) -> list[Scan]:
     for t in times:
         x, y, yaw = scene.trajectory.pose(t)[0]
         origin = np.array([x, y])
-        ranges = ray_cast(origin, yaw + beams, world.faces_a, world.faces_b, max_range=cam.max_range)
+        ranges = ray_cast(
+            origin, yaw + beams, world.faces_a, world.faces_b, max_range=cam.max_range
+        )
         hit = np.isfinite(ranges)
         ranges = np.where(hit, ranges + rng_scan.normal(0.0, cam.range_noise, len(ranges)), np.nan)
         ranges = np.where(hit, np.clip(ranges, 0.0, None), np.nan)
@@ -245,7 +249,9 @@ def truth_paths_jsonl(sim: Simulation) -> str:
                     "faces": list(p.faces),
                 }
             )
-        lines.append(json.dumps({"event": k, "t": rec.t, "pose": rec.pose.tolist(), "paths": items}))
+        lines.append(
+            json.dumps({"event": k, "t": rec.t, "pose": rec.pose.tolist(), "paths": items})
+        )
     return "\n".join(lines) + "\n"
 
 

@@ -70,14 +70,17 @@ class Edge:
         """
         v = np.asarray(points, dtype=float).reshape(-1, 2) - self.apex
         ang = np.arctan2(v[:, 1], v[:, 0]) - np.arctan2(self.face0[1], self.face0[0])
-        return np.mod(self.orientation * ang, 2.0 * np.pi)
+        th = np.mod(self.orientation * ang, 2.0 * np.pi)
+        return np.where(th >= 2.0 * np.pi, 0.0, th)  # mod can round -tiny up to 2 pi
 
     @property
     def face1(self) -> np.ndarray:
         """Unit vector along the second face: ``face0`` turned by the open angle."""
         a = self.orientation * self.wedge_angle
         c, s = np.cos(a), np.sin(a)
-        return np.array([c * self.face0[0] - s * self.face0[1], s * self.face0[0] + c * self.face0[1]])
+        return np.array(
+            [c * self.face0[0] - s * self.face0[1], s * self.face0[0] + c * self.face0[1]]
+        )
 
     @property
     def solid_direction(self) -> np.ndarray:

@@ -1,0 +1,1 @@
+"""Sound propagation: paths, BTM edge diffraction, UTD, rendering."""

@@ -203,7 +203,9 @@ def _wedge_coords(edge: Edge, s_eff, r_eff, dz):
     tol = 1e-9
     if np.any(rad < 1e-6) or np.any(th <= tol) or np.any(th >= edge.wedge_angle - tol):
         return None
-    return WedgeGeometry(float(rad[0]), float(th[0]), float(rad[1]), float(th[1]), dz, edge.wedge_angle)
+    return WedgeGeometry(
+        float(rad[0]), float(th[0]), float(rad[1]), float(th[1]), dz, edge.wedge_angle
+    )
 
 
 def plan_diffraction_paths(world: World, source, receiver, combined: bool, reflections: bool):
