@@ -155,22 +155,51 @@ def _cmd_demo(args) -> int:
     from rich.progress import track
     from rich.table import Table
 
+    from nlosloc.propagation.btm import btm_transfer_function
     from nlosloc.world import nlos_angle
 
     positions = _parse_positions(args.positions)
-    console = Console()
-    table = Table(title="nlosloc demo: the chamber experiment (simulated)")
-    for col in ("pos", "NLOS angle", "first arrival", "paths to centre", "session"):
-        table.add_column(col)
+    console = Console(width=max(Console().width, 120))
+    table = Table(
+        title="nlosloc demo: the chamber experiment (simulated, paths to the array centre)"
+    )
+    for col in (
+        "pos",
+        "NLOS angle",
+        "first arrival",
+        "at (ms)",
+        "1st reflection (ms)",
+        "edge loss 1 / 4 kHz (dB)",
+        "session",
+    ):
+        table.add_column(col, justify="right")
     for k in track(positions, description="simulating chamber positions", console=console):
         out = args.out / f"chamber-{k}"
         sim = _simulate_to(f"chamber:{k}", out, plot=True, quiet=True)
+        c = sim.scene.speed_of_sound
         world = sim.scene.world()
-        edge = min(world.edges, key=lambda e: np.hypot(*(e.apex - np.array([2.0, 0.5]))))
+        # the occluding wall's free end is the diffraction edge of the experiment
+        main = int(np.argmin([np.hypot(*(e.apex - np.array([2.0, 0.5]))) for e in world.edges]))
         rec = sim.events[0]
-        ang = np.degrees(nlos_angle(edge, rec.pose[:2], rec.source[:2]))
+        ang = np.degrees(nlos_angle(world.edges[main], rec.pose[:2], rec.source[:2]))
         first = min(rec.centre_paths, key=lambda p: p.length)
-        table.add_row(str(k), f"{ang:+.0f} deg", first.kind, str(len(rec.centre_paths)), str(out))
+        refl = [p for p in rec.centre_paths if p.kind == "reflection" and len(p.faces) == 1]
+        diff = [p for p in rec.centre_paths if p.kind == "diffraction" and p.edge == main]
+        loss = "-"
+        if diff:
+            # diffracted level relative to free field over the same path length
+            h = btm_transfer_function(diff[0].wedge, [1000.0, 4000.0], c)
+            lv = -20 * np.log10(np.abs(h) * diff[0].length)
+            loss = f"{lv[0]:.1f} / {lv[1]:.1f}"
+        table.add_row(
+            str(k),
+            f"{ang:+.0f} deg",
+            first.kind,
+            f"{first.delay(c) * 1e3:.2f}",
+            f"{min(p.delay(c) for p in refl) * 1e3:.2f}" if refl else "-",
+            loss,
+            out.name,
+        )
     console.print(table)
     console.print(f"sessions and figures (scene.png in each) are in {args.out}/")
     return 0

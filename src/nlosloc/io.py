@@ -99,10 +99,26 @@ def _toml_value(v) -> str:
     if isinstance(v, int | float):
         return repr(float(v)) if isinstance(v, float) else str(v)
     if isinstance(v, str):
-        return json.dumps(v)
+        return _toml_string(v)
     if isinstance(v, list | tuple | np.ndarray):
         return "[" + ", ".join(_toml_value(x) for x in np.asarray(v, dtype=object).tolist()) + "]"
     raise TypeError(f"cannot write {type(v).__name__} to TOML")
+
+
+def _toml_string(s: str) -> str:
+    """A TOML basic string, ASCII only (JSON's surrogate-pair escapes are not valid TOML)."""
+    out = []
+    for ch in s:
+        o = ord(ch)
+        if ch in '"\\':
+            out.append("\\" + ch)
+        elif 0x20 <= o < 0x7F:
+            out.append(ch)
+        elif o <= 0xFFFF:
+            out.append(f"\\u{o:04X}")
+        else:
+            out.append(f"\\U{o:08X}")
+    return '"' + "".join(out) + '"'
 
 
 def _fmt(x: float) -> str:
@@ -201,7 +217,11 @@ def _req(table: dict, key: str, file, where: str):
 
 
 def _number(v, file, key, lo=None, lo_open=False):
-    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+    try:
+        finite = not isinstance(v, bool) and isinstance(v, int | float) and math.isfinite(v)
+    except OverflowError:  # an integer too large for a float
+        finite = False
+    if not finite:
         _fail(file, f"{key}: expected a finite number, got {v!r}")
     if lo is not None and (v < lo or (lo_open and v == lo)):
         _fail(file, f"{key}: expected {'>' if lo_open else '>='} {lo:g}, got {v!r}")
@@ -250,6 +270,8 @@ def read_session(folder: str | Path) -> Session:
         if not isinstance(t, dict):
             _fail(manifest, f"[{name}]: expected a table")
     audio_name = _req(audio_t, "file", manifest, "audio.")
+    if not isinstance(audio_name, str) or not audio_name:
+        _fail(manifest, f"audio.file: expected a file name, got {audio_name!r}")
     start = _number(audio_t.get("start_time", 0.0), manifest, "audio.start_time")
     positions = _req(array_t, "positions", manifest, "array.")
     try:
@@ -319,10 +341,14 @@ def _read_audio(path: Path, n_mics: int):
 
 def _read_csv(path: Path, header: list[str]) -> np.ndarray:
     try:
-        with open(path, newline="") as fh:
+        with open(path, newline="", encoding="utf-8") as fh:
             rows = list(csv.reader(fh))
     except OSError as e:
-        _fail(path, f"unreadable: {e}")
+        _fail(path, f"unreadable: {e.strerror or e}")
+    except UnicodeDecodeError:
+        _fail(path, "not a UTF-8 text file")
+    except csv.Error as e:
+        _fail(path, f"malformed CSV: {e}")
     if not rows or [h.strip() for h in rows[0]] != header:
         _fail(path, f"expected header {','.join(header)}")
     out = []
@@ -359,44 +385,56 @@ def _read_truth(path: Path) -> np.ndarray:
 
 
 def _read_scans(path: Path) -> list[Scan]:
+    try:
+        with open(path, encoding="utf-8") as fh:
+            lines = fh.readlines()
+    except OSError as e:
+        _fail(path, f"unreadable: {e.strerror or e}")
+    except UnicodeDecodeError:
+        _fail(path, "not a UTF-8 text file")
     scans = []
-    with open(path) as fh:
-        for i, line in enumerate(fh, start=1):
-            if not line.strip():
-                continue
-            try:
-                obj = json.loads(line)
-            except json.JSONDecodeError as e:
-                _fail(path, f"line {i}: malformed JSON ({e.msg})")
-            if not isinstance(obj, dict):
-                _fail(path, f"line {i}: expected a JSON object")
-            where = f"line {i}"
-            for k in ("t", "angle_min", "angle_increment", "ranges"):
-                if k not in obj:
-                    _fail(path, f"{where}: missing required key {k!r}")
-            t = _number(obj["t"], path, f"{where}: t")
-            amin = _number(obj["angle_min"], path, f"{where}: angle_min")
-            ainc = _number(obj["angle_increment"], path, f"{where}: angle_increment", 0, True)
-            rr = obj["ranges"]
-            if not isinstance(rr, list) or not all(
-                r is None or (isinstance(r, int | float) and not isinstance(r, bool)) for r in rr
+    for i, line in enumerate(lines, start=1):
+        if not line.strip():
+            continue
+        try:
+            obj = json.loads(line)
+        except json.JSONDecodeError as e:
+            _fail(path, f"line {i}: malformed JSON ({e.msg})")
+        if not isinstance(obj, dict):
+            _fail(path, f"line {i}: expected a JSON object")
+        where = f"line {i}"
+        for k in ("t", "angle_min", "angle_increment", "ranges"):
+            if k not in obj:
+                _fail(path, f"{where}: missing required key {k!r}")
+        t = _number(obj["t"], path, f"{where}: t")
+        amin = _number(obj["angle_min"], path, f"{where}: angle_min")
+        ainc = _number(obj["angle_increment"], path, f"{where}: angle_increment", 0, True)
+        rr = obj["ranges"]
+        if not isinstance(rr, list) or not all(
+            r is None or (isinstance(r, int | float) and not isinstance(r, bool)) for r in rr
+        ):
+            _fail(path, f"{where}: ranges: expected a list of numbers or null")
+        ranges = np.array([np.nan if r is None else float(r) for r in rr], dtype=float)
+        if np.any(np.isinf(ranges)) or np.any(ranges < 0):
+            _fail(path, f"{where}: ranges: expected finite non-negative numbers or null")
+        dets = None
+        if "detections" in obj:
+            dd = obj["detections"]
+            if not isinstance(dd, list):
+                _fail(path, f"{where}: detections: expected a list")
+            if not all(
+                isinstance(d, dict)
+                and all(
+                    isinstance(d.get(a), int | float) and not isinstance(d.get(a), bool)
+                    for a in ("x", "y")
+                )
+                for d in dd
             ):
-                _fail(path, f"{where}: ranges: expected a list of numbers or null")
-            ranges = np.array([np.nan if r is None else float(r) for r in rr], dtype=float)
-            if np.any(np.isinf(ranges)) or np.any(ranges < 0):
-                _fail(path, f"{where}: ranges: expected finite non-negative numbers or null")
-            dets = None
-            if "detections" in obj:
-                dd = obj["detections"]
-                if not isinstance(dd, list):
-                    _fail(path, f"{where}: detections: expected a list")
-                try:
-                    dets = np.array([[float(d["x"]), float(d["y"])] for d in dd]).reshape(-1, 2)
-                except (TypeError, KeyError, ValueError):
-                    _fail(path, f"{where}: detections: expected objects with numeric x and y")
-                if not np.all(np.isfinite(dets)):
-                    _fail(path, f"{where}: detections: NaN or inf")
-            if scans and t <= scans[-1].t:
-                _fail(path, f"{where}: t must increase")
-            scans.append(Scan(t, amin, ainc, ranges, dets))
+                _fail(path, f"{where}: detections: expected objects with numeric x and y")
+            dets = np.array([[float(d["x"]), float(d["y"])] for d in dd]).reshape(-1, 2)
+            if not np.all(np.isfinite(dets)):
+                _fail(path, f"{where}: detections: NaN or inf")
+        if scans and t <= scans[-1].t:
+            _fail(path, f"{where}: t must increase")
+        scans.append(Scan(t, amin, ainc, ranges, dets))
     return scans

@@ -280,7 +280,10 @@ class _Table:
         v = self.data[k]
         if isinstance(v, bool) or not isinstance(v, int | float):
             self.fail(k, f"expected a number, got {v!r}")
-        v = float(v)
+        try:
+            v = float(v)
+        except OverflowError:
+            self.fail(k, f"expected a finite number, got {v}")
         if not np.isfinite(v):
             self.fail(k, f"expected a finite number, got {v}")
         if lo is not None and (v < lo or (lo_open and v == lo)):
@@ -319,7 +322,9 @@ class _Table:
         v = self.data[k]
         try:
             arr = np.asarray(v, dtype=float)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
+            if width is None:
+                self.fail(k, f"expected a list of numbers, got {v!r}")
             self.fail(k, f"expected a list of [{', '.join('v' * width)}] numbers, got {v!r}")
         if width is None:
             arr = arr.reshape(-1)
@@ -435,7 +440,7 @@ def scene_from_dict(data: dict, file: str, base_dir: Path | None = None, positio
         rate=sl.number("rate", 30.0, lo=0, lo_open=True),
     )
     source = _source(root.sub("source"), base_dir)
-    positions, events = _events(root, position)
+    positions, events, event_keys = _events(root, position)
     noise = root.sub("noise").number("rms", 0.0, lo=0)
     last = max(e.t for e in events)
     duration = sim.number("duration", last + 0.5, lo=0, lo_open=True)
@@ -462,7 +467,7 @@ def scene_from_dict(data: dict, file: str, base_dir: Path | None = None, positio
         noise_rms=noise,
         positions=positions,
     )
-    _check_placement(scene)
+    _check_placement(scene, event_keys)
     return scene
 
 
@@ -579,6 +584,8 @@ def _events(root: _Table, position):
             v if isinstance(v, int) and not isinstance(v, bool) else tgt.array("position", 2)[0]
         )
     if isinstance(position, int):
+        if len(positions) == 0:
+            tgt.fail("position", f"the scene has no numbered target positions, got {position}")
         if not 1 <= position <= len(positions):
             tgt.fail(
                 "position", f"expected a position number in 1..{len(positions)}, got {position}"
@@ -590,11 +597,13 @@ def _events(root: _Table, position):
         where = None
     raw = root.data.get("events")
     events = []
+    keys = []  # the scene key that placed each event, for messages
     if raw is None:
         times = tgt.array("times", None, required=True)
         if where is None:
             tgt.fail("position", "missing required key (or give [[events]] with positions)")
         events = [Event(float(ti), np.array([*where, height])) for ti in times]
+        keys = ["target.position"] * len(events)
     else:
         if not isinstance(raw, list):
             root.fail("events", "expected an array of tables [[events]]")
@@ -606,22 +615,24 @@ def _events(root: _Table, position):
                 et.fail("position", "missing required key (no [target] position either)")
             xy = where if p is None else p[0]
             events.append(Event(ti, np.array([*xy, et.number("z", height, lo=0)])))
+            keys.append("target.position" if p is None else f"events[{i}].position")
     if not events:
         root.fail("events", "expected at least one sound event")
     times = np.array([e.t for e in events])
     if np.any(times < 0) or np.any(np.diff(times) <= 0):
         root.fail("events" if raw is not None else "target.times", "expected increasing times >= 0")
-    return positions, events
+    return positions, events, keys
 
 
-def _check_placement(scene: Scene):
+def _check_placement(scene: Scene, event_keys=None):
     """Reject targets or microphones inside a wall, anywhere on the trajectory."""
     world = scene.world()
     for i, e in enumerate(scene.events):
         w = world.inside_wall(e.position[:2])
         if w is not None:
+            key = event_keys[i] if event_keys else f"events[{i}].position"
             raise SceneError(
-                f"{scene.source_file}: events[{i}].position: target at "
+                f"{scene.source_file}: {key}: target at "
                 f"({e.position[0]:g}, {e.position[1]:g}) is inside wall {scene.walls[w].name!r}"
             )
     t = np.linspace(0.0, scene.duration, max(int(scene.duration * 20), 2))

@@ -1,0 +1,54 @@
+"""Figures: drawn with Agg, asserted on what was drawn."""
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+from nlosloc.plot import plot_scene, plot_signals, save_simulation_figure  # noqa: E402
+from nlosloc.scene import load_scene  # noqa: E402
+from nlosloc.simulate import simulate  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def sim():
+    return simulate(load_scene("chamber:7"))
+
+
+def test_scene_plot_draws_walls_targets_and_paths(sim):
+    ax = plot_scene(sim, max_paths=5)
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert "target" in labels
+    assert "diffraction" in labels
+    assert "reflection" in labels
+    # two thin walls drawn as lines from their end points
+    walls = [ln for ln in ax.lines if ln.get_linewidth() == 3]
+    assert len(walls) == 2
+    np.testing.assert_allclose(walls[0].get_xydata(), [[2.0, 0.5], [2.0, -3.5]])
+    # the nine numbered positions are annotated
+    texts = {t.get_text() for t in ax.texts}
+    assert {str(k) for k in range(1, 10)} <= texts
+    # the first path drawn ends at the array centre and passes the diffraction edge
+    paths = [ln for ln in ax.lines if ln.get_linewidth() == 1 and len(ln.get_xydata()) >= 3]
+    assert any(np.allclose(ln.get_xydata()[1], [2.0, 0.5]) for ln in paths)
+    plt.close("all")
+
+
+def test_signal_plot_has_one_trace_per_mic_and_arrival_marks(sim):
+    ax = plot_signals(sim, channels=[0, 4])
+    traces = [ln for ln in ax.lines if len(ln.get_xdata()) > 10]
+    assert len(traces) == 2
+    marks = [ln for ln in ax.lines if len(ln.get_xdata()) == 2]
+    c = sim.scene.speed_of_sound
+    rec = sim.events[0]
+    first = min(p.length for p in rec.paths[0]) / c * 1e3
+    assert min(m.get_xdata()[0] for m in marks) == pytest.approx(first, abs=1e-9)
+    plt.close("all")
+
+
+def test_saved_figure_is_a_png(sim, tmp_path):
+    out = save_simulation_figure(sim, tmp_path / "scene.png")
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
