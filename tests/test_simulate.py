@@ -183,3 +183,28 @@ def load_scene_text(name):
     from nlosloc.scene import builtin_scene_text
 
     return builtin_scene_text(name)
+
+
+def test_wav_source_signal_is_used(tmp_path):
+    import soundfile as sf
+
+    fs = 48000
+    t = np.arange(int(0.002 * fs)) / fs
+    burst = 0.5 * np.sin(2 * np.pi * 1500 * t) * np.hanning(len(t))
+    sf.write(tmp_path / "burst.wav", burst, fs)
+    text = load_scene_text("los").replace(
+        'signal = "clicker"', 'signal = "wav"\nfile = "burst.wav"'
+    )
+    (tmp_path / "s.toml").write_text(text)
+    sim = simulate(load_scene(tmp_path / "s.toml"))
+    rec = sim.events[0]
+    direct = next(p for p in rec.paths[0] if p.kind == "direct")
+    n0 = int((rec.t + direct.length / sim.scene.speed_of_sound) * fs) - 20
+    seg = sim.session.audio[n0 : n0 + len(t) + 40, 0].astype(float)
+    # normalised to peak 1, scaled by level / r: energy ratio gives the amplitude
+    ref = burst / np.max(np.abs(burst))
+    amp = np.sqrt((seg**2).sum() / (ref**2).sum())
+    assert amp * direct.length == pytest.approx(sim.scene.source.level, rel=0.02)
+    # and its spectrum peaks at the burst's frequency
+    f = np.fft.rfftfreq(4096, 1 / fs)
+    assert f[np.argmax(np.abs(np.fft.rfft(seg, 4096)))] == pytest.approx(1500, abs=30)

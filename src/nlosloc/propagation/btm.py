@@ -23,6 +23,7 @@ All functions are pure; lengths in metres, times in seconds, angles in radians.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -84,6 +85,12 @@ class WedgeGeometry:
         return np.pi + np.array([ts + tr, ts - tr, -ts + tr, -ts - tr])
 
 
+@lru_cache(maxsize=16)
+def _gauss_legendre(n: int):
+    """Gauss–Legendre nodes and weights on [-1, 1] (cached)."""
+    return np.polynomial.legendre.leggauss(n)
+
+
 def _wrap(x):
     """Wrap to (-pi, pi]."""
     return np.pi - np.mod(np.pi - x, 2.0 * np.pi)
@@ -123,7 +130,7 @@ def btm_bin_integrals(geom: WedgeGeometry, s_edges, c: float, n_gauss: int = 4) 
     singular = (np.abs(eps) < 1.0) & (eps != 0.0)
 
     u_edges = np.sqrt(s_edges)
-    x, w = np.polynomial.legendre.leggauss(n_gauss)
+    x, w = _gauss_legendre(n_gauss)
     lo, hi = u_edges[:-1], u_edges[1:]
     half = 0.5 * (hi - lo)
     u = (0.5 * (hi + lo))[:, None] + half[:, None] * x[None, :]  # (K, n_gauss)

@@ -208,6 +208,18 @@ def _wedge_coords(edge: Edge, s_eff, r_eff, dz):
     )
 
 
+def _via_face(world: World, edge: Edge, f: int, point):
+    """Mirror of ``point`` in face ``f`` and where the leg apex -> mirror crosses the face.
+
+    None when ``point`` is behind the face or the crossing falls off its extent.
+    """
+    if _front(world, f, point) <= 0:
+        return None
+    img = mirror_point(point, world.faces_a[f], world.faces_b[f])
+    hit = _cross_face(world, f, edge.apex, img)
+    return None if hit is None else (img, hit)
+
+
 def plan_diffraction_paths(world: World, source, receiver, combined: bool, reflections: bool):
     """First-order edge paths, and edge/wall combinations of order 2.
 
@@ -239,23 +251,18 @@ def plan_diffraction_paths(world: World, source, receiver, combined: bool, refle
         for f in range(world.n_faces):
             if f in edge.faces or _front(world, f, apex) <= 1e-9:
                 continue
-            a, b = world.faces_a[f], world.faces_b[f]
-            # wall then edge: source mirrored in the face
-            if _front(world, f, source) > 0:
-                s_img = mirror_point(source, a, b)
-                hit = _cross_face(world, f, apex, s_img)
-                if hit is not None and _wedge_coords(edge, s_img, receiver, 0.0) is not None:
-                    p = np.array([source, hit, apex, receiver])
-                    if _legs_clear(world, p):
-                        out.append(("reflection-diffraction", p, ei, (f,), s_img, receiver))
-            # edge then wall: receiver mirrored in the face
-            if _front(world, f, receiver) > 0:
-                r_img = mirror_point(receiver, a, b)
-                hit = _cross_face(world, f, apex, r_img)
-                if hit is not None and _wedge_coords(edge, source, r_img, 0.0) is not None:
-                    p = np.array([source, apex, hit, receiver])
-                    if _legs_clear(world, p):
-                        out.append(("diffraction-reflection", p, ei, (f,), source, r_img))
+            # wall then edge: the source mirrored in the face
+            via = _via_face(world, edge, f, source)
+            if via and _wedge_coords(edge, via[0], receiver, 0.0) is not None:
+                p = np.array([source, via[1], apex, receiver])
+                if _legs_clear(world, p):
+                    out.append(("reflection-diffraction", p, ei, (f,), via[0], receiver))
+            # edge then wall: the receiver mirrored in the face
+            via = _via_face(world, edge, f, receiver)
+            if via and _wedge_coords(edge, source, via[0], 0.0) is not None:
+                p = np.array([source, apex, via[1], receiver])
+                if _legs_clear(world, p):
+                    out.append(("diffraction-reflection", p, ei, (f,), source, via[0]))
     return out
 
 

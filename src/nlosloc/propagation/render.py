@@ -12,9 +12,11 @@ sub-sample timing.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from scipy.signal import upfirdn
+from scipy.special import i0
 
 from nlosloc.propagation.btm import btm_fine_response
 from nlosloc.propagation.paths import Path
@@ -60,8 +62,17 @@ def sinc_kernel(x, half_width: int, beta: float) -> np.ndarray:
     """
     x = np.asarray(x, dtype=float)
     r = np.clip(x / half_width, -1.0, 1.0)
-    w = np.i0(beta * np.sqrt(1.0 - r * r)) / np.i0(beta)
+    w = i0(beta * np.sqrt(1.0 - r * r)) / i0(beta)
     return np.where(np.abs(x) < half_width, np.sinc(x) * w, 0.0)
+
+
+@lru_cache(maxsize=8)
+def _fine_kernel(oversample: int, half_width: int, beta: float) -> np.ndarray:
+    """The sinc kernel sampled on the fine grid, ``(2 P K + 1,)`` taps (cached)."""
+    p, k = oversample, half_width
+    kern = sinc_kernel((np.arange(2 * p * k + 1) - p * k) / p, k, beta)
+    kern.setflags(write=False)
+    return kern
 
 
 def render_impulse(delay: float, amplitude: float, fs: float, cfg: RenderConfig):
@@ -96,8 +107,7 @@ def render_diffraction(path: Path, fs: float, c: float, cfg: RenderConfig, t_off
     m_start = p * (m0 // p)
     x = np.concatenate([np.zeros(m0 - m_start), vals])
     k = cfg.half_width
-    kern = sinc_kernel((np.arange(2 * p * k + 1) - p * k) / p, k, cfg.kaiser_beta)
-    y = upfirdn(kern, x, up=1, down=p)
+    y = upfirdn(_fine_kernel(p, k, cfg.kaiser_beta), x, up=1, down=p)
     return m_start // p - k, path.gain * y
 
 

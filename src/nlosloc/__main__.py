@@ -1,0 +1,7 @@
+"""Run the CLI as ``python -m nlosloc``."""
+
+import sys
+
+from nlosloc.cli import main
+
+sys.exit(main())
