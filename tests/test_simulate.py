@@ -208,3 +208,20 @@ def test_wav_source_signal_is_used(tmp_path):
     # and its spectrum peaks at the burst's frequency
     f = np.fft.rfftfreq(4096, 1 / fs)
     assert f[np.argmax(np.abs(np.fft.rfft(seg, 4096)))] == pytest.approx(1500, abs=30)
+
+
+@pytest.mark.parametrize(
+    ("k", "angle"), list(enumerate([-20, 5, 12, 20, 30, 40, 50, 65, 80], start=1))
+)
+def test_chamber_positions_have_their_documented_nlos_angles(k, angle):
+    from nlosloc.world import nlos_angle
+
+    scene = load_scene(f"chamber:{k}")
+    world = scene.world()
+    (edge,) = [e for e in world.edges if np.allclose(e.apex, [2.0, 0.5])]
+    robot = scene.trajectory.pose(0.0)[0, :2]
+    target = scene.events[0].position[:2]
+    assert np.degrees(nlos_angle(edge, robot, target)) == pytest.approx(angle, abs=0.05)
+    assert np.hypot(*(target - edge.apex)) == pytest.approx(1.5, abs=1e-3)
+    # in view exactly when the NLOS angle is negative
+    assert world.blocked(robot, target) == (angle > 0)

@@ -292,12 +292,14 @@ class _Table:
             self.fail(k, f"expected <= {hi:g}, got {v:g}")
         return v
 
-    def integer(self, k, default=None, *, lo=None):
+    def integer(self, k, default=None, *, lo=None, hi=None):
         v = self.data.get(k, default)
         if k in self.data and (isinstance(v, bool) or not isinstance(v, int)):
             self.fail(k, f"expected an integer, got {v!r}")
         if v is not None and lo is not None and v < lo:
             self.fail(k, f"expected >= {lo}, got {v}")
+        if v is not None and hi is not None and v > hi:
+            self.fail(k, f"expected <= {hi}, got {v}")
         return v
 
     def boolean(self, k, default):
@@ -418,7 +420,7 @@ def scene_from_dict(data: dict, file: str, base_dir: Path | None = None, positio
     floor = prop.boolean("floor", False)
     ceiling = prop.boolean("ceiling", False)
     paths = PathConfig(
-        reflection_order=prop.integer("reflection_order", 2, lo=0),
+        reflection_order=prop.integer("reflection_order", 2, lo=0, hi=6),
         diffraction=prop.boolean("diffraction", True),
         combined=prop.boolean("combined", True),
         floor_reflection=prop.number("floor_reflection", 0.9, lo=0, hi=1) if floor else None,
@@ -426,7 +428,7 @@ def scene_from_dict(data: dict, file: str, base_dir: Path | None = None, positio
         ceiling_reflection=prop.number("ceiling_reflection", 0.8, lo=0, hi=1),
     )
     render = RenderConfig(
-        oversample=prop.integer("oversample", 8, lo=1),
+        oversample=prop.integer("oversample", 8, lo=1, hi=64),
         diffraction_duration=prop.number("diffraction_duration", 0.01, lo=0, lo_open=True),
     )
     array = _array(root.sub("array"))
@@ -484,6 +486,10 @@ def _walls(root: _Table) -> list[Wall]:
         seglen = np.hypot(*np.diff(pts, axis=0).T)
         if np.any(seglen < 1e-6):
             t.fail("points", f"wall of zero length (segment {int(np.argmin(seglen))})")
+        seg = np.diff(pts, axis=0) / seglen[:, None]
+        turn = np.einsum("ij,ij->i", seg[:-1], seg[1:])
+        if np.any(turn < -0.999):
+            t.fail("points", f"wall doubles back on itself at point {int(np.argmin(turn)) + 1}")
         thickness = t.number("thickness", 0.0, lo=0)
         if thickness == 0 and len(pts) > 2:
             t.fail("thickness", "expected > 0 for a polyline wall (thin screens must be straight)")
@@ -502,7 +508,7 @@ def _array(t: _Table) -> np.ndarray:
     layout = t.string("layout", "ring", choices=("ring", "two-storey", "custom"))
     if layout == "custom":
         return t.array("positions", 3, required=True)
-    n = t.integer("count", 8, lo=2)
+    n = t.integer("count", 8, lo=2, hi=1024)
     radius = t.number("radius", 0.10, lo=0, lo_open=True)
     offset = np.deg2rad(t.number("offset_deg", 0.0))
     phi = offset + 2 * np.pi * np.arange(n) / n
