@@ -9,7 +9,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from nlosloc.bench import _ring
+from nlosloc.bench import ring_array
 from nlosloc.scene import load_scene
 from nlosloc.simulate import simulate
 
@@ -35,7 +35,7 @@ def test_simulate_chamber_by_reflection_order(benchmark, chamber, order):
 
 @pytest.mark.parametrize("mics", [4, 8, 16, 32])
 def test_simulate_chamber_by_microphones(benchmark, chamber, mics):
-    scene = dataclasses.replace(chamber, array=_ring(mics))
+    scene = dataclasses.replace(chamber, array=ring_array(mics))
     benchmark.pedantic(simulate, args=(scene,), rounds=3, iterations=1)
 
 

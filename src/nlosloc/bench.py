@@ -18,19 +18,32 @@ from nlosloc.scene import Scene, load_scene
 from nlosloc.simulate import simulate
 
 
-def _ring(n: int, radius: float = 0.10, height: float = 1.0) -> np.ndarray:
+def ring_array(n: int, radius: float = 0.10, height: float = 1.0) -> np.ndarray:
+    """Uniform circular array of ``n`` microphones, ``(n, 3)`` metres in the robot frame."""
     phi = 2 * np.pi * np.arange(n) / n
     return np.column_stack([radius * np.cos(phi), radius * np.sin(phi), np.full(n, height)])
 
 
-def time_simulation(scene: Scene, repeat: int = 3) -> float:
-    """Best wall-clock time of simulating ``scene``, seconds."""
+def time_simulation(scene: Scene, repeat: int = 3) -> dict:
+    """Best wall-clock time of simulating ``scene`` and the paths it rendered.
+
+    Returns
+    -------
+    dict
+        ``seconds`` (best of ``repeat``), ``paths`` (mean paths per event and
+        microphone) and ``diffraction_paths`` (of those, rendered with BTM).
+    """
     best = np.inf
     for _ in range(repeat):
         t = time.perf_counter()
-        simulate(scene)
+        sim = simulate(scene)
         best = min(best, time.perf_counter() - t)
-    return best
+    per = [ps for rec in sim.events for ps in rec.paths]
+    return {
+        "seconds": best,
+        "paths": float(np.mean([len(ps) for ps in per])),
+        "diffraction_paths": float(np.mean([sum(p.wedge is not None for p in ps) for ps in per])),
+    }
 
 
 def bench_simulate(
@@ -82,7 +95,7 @@ def bench_simulate(
             "audio_seconds": audio_s,
             "sample_rate": scene.sample_rate,
             "reflection_order": scene.paths.reflection_order,
-            "seconds": base,
+            **base,
         },
         "by_order": [],
         "by_mics": [],
@@ -90,10 +103,10 @@ def bench_simulate(
     }
     for k in orders:
         s = dataclasses.replace(scene, paths=dataclasses.replace(scene.paths, reflection_order=k))
-        out["by_order"].append({"reflection_order": k, "seconds": time_simulation(s, repeat)})
+        out["by_order"].append({"reflection_order": k, **time_simulation(s, repeat)})
         tick()
     for m in mic_counts:
-        s = dataclasses.replace(scene, array=_ring(m))
-        out["by_mics"].append({"mics": m, "seconds": time_simulation(s, repeat)})
+        s = dataclasses.replace(scene, array=ring_array(m))
+        out["by_mics"].append({"mics": m, **time_simulation(s, repeat)})
         tick()
     return out

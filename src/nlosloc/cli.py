@@ -64,6 +64,7 @@ def _parser() -> argparse.ArgumentParser:
         "2 s at 48 kHz) and how it grows with the reflection order and the number of microphones.",
     )
     b.add_argument("--repeat", type=int, default=3, help="runs per configuration (best kept)")
+    b.add_argument("--scene", default="chamber", help="scene to time (default: chamber)")
     b.add_argument(
         "--json", type=Path, default=None, help="also write the figures to this JSON file"
     )
@@ -216,29 +217,35 @@ def _cmd_bench(args) -> int:
 
     if args.repeat < 1:
         raise NlosError(f"--repeat: expected a positive integer, got {args.repeat}")
-    console = Console()
+    console = Console(width=max(Console().width, 100))
     with Progress(console=console, transient=True) as bar:
         task = bar.add_task("timing the simulator", total=None)
         res = bench_simulate(
-            repeat=args.repeat, progress=lambda d, t: bar.update(task, completed=d, total=t)
+            args.scene,
+            repeat=args.repeat,
+            progress=lambda d, t: bar.update(task, completed=d, total=t),
         )
     b = res["baseline"]
     console.print(
         f"simulate {res['scene']} ({b['mics']} mics, {b['events']} clicks, "
         f"{b['audio_seconds']:g} s "
         f"at {b['sample_rate'] / 1000:g} kHz, reflection order {b['reflection_order']}): "
-        f"[bold]{b['seconds']:.3f} s[/bold] (target < 1 s)"
+        f"[bold]{b['seconds']:.3f} s[/bold]"
+        + (" (target < 1 s)" if args.scene == "chamber" else "")
     )
     t1 = Table(title="time vs reflection order (8 mics)")
-    t1.add_column("order")
-    t1.add_column("seconds")
-    for r in res["by_order"]:
-        t1.add_row(str(r["reflection_order"]), f"{r['seconds']:.3f}")
-    t2 = Table(title="time vs microphones (scene's order)")
-    t2.add_column("mics")
-    t2.add_column("seconds")
-    for r in res["by_mics"]:
-        t2.add_row(str(r["mics"]), f"{r['seconds']:.3f}")
+    t2 = Table(title="time vs microphones (the scene's order)")
+    for t, first in ((t1, "order"), (t2, "mics")):
+        for col in (first, "seconds", "paths per mic and click", "of which BTM"):
+            t.add_column(col, justify="right")
+    for t, key, rows in ((t1, "reflection_order", res["by_order"]), (t2, "mics", res["by_mics"])):
+        for r in rows:
+            t.add_row(
+                str(r[key]),
+                f"{r['seconds']:.3f}",
+                f"{r['paths']:.1f}",
+                f"{r['diffraction_paths']:.1f}",
+            )
     console.print(t1)
     console.print(t2)
     if args.json:
