@@ -195,3 +195,21 @@ def test_total_field_is_continuous_across_the_shadow_boundary():
         kinds = {p.kind for p in paths}
         assert ("direct" in kinds) == (side < 0)
     assert np.max(np.abs(levels[0] - levels[1])) < 1.0
+
+
+def test_no_path_goes_through_a_thin_screen():
+    """Regression: a reflection off both sides of a thin screen at one point passed through it."""
+    world = _world([[2.0, 0.5], [2.0, -3.5]], [[-1.0, 2.5], [6.0, 2.5]])
+    src = np.array([3.4919, 0.3442, 1.0])
+    rcv = np.array([0.0940, -0.0342, 1.0])
+    paths = find_paths(world, src, rcv, PathConfig(reflection_order=3))
+    for p in paths:
+        for a, b in zip(p.points[:-1], p.points[1:], strict=True):
+            assert not world.blocked(a, b)
+            # every leg stays on one side of the screen's line, or crosses above its end
+            if (a[0] - 2.0) * (b[0] - 2.0) < 0:
+                y = a[1] + (b[1] - a[1]) * (2.0 - a[0]) / (b[0] - a[0])
+                assert y >= 0.5 - 1e-9
+    assert min(p.length for p in paths) == pytest.approx(
+        np.hypot(*(src[:2] - [2.0, 0.5])) + np.hypot(*(rcv[:2] - [2.0, 0.5]))
+    )

@@ -87,6 +87,59 @@ class Session:
     speed_of_sound: float = 343.0
     truth: np.ndarray | None = None
     meta: dict = field(default_factory=dict)
+    source: str = "session"
+
+    def pose_at(self, t) -> np.ndarray:
+        """Robot pose ``[x, y, yaw]`` at session time(s) ``t``, interpolated from ``poses``.
+
+        Linear in x and y, shortest arc in yaw (as the format specifies).
+
+        Parameters
+        ----------
+        t : float or (N,) array
+            Session time, s.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``(3,)`` for a scalar ``t``, else ``(N, 3)``.
+
+        Raises
+        ------
+        SessionError
+            When a time lies outside the span that ``poses.csv`` covers.
+        """
+        return interpolate_pose(self.poses, t, f"{self.source}/poses.csv")
+
+    @property
+    def duration(self) -> float:
+        """Length of the recording, s."""
+        return len(self.audio) / self.sample_rate
+
+
+def interpolate_pose(poses: np.ndarray, t, where: str = "poses") -> np.ndarray:
+    """Pose at time(s) ``t`` from rows ``t, x, y, yaw``; see :meth:`Session.pose_at`."""
+    tq = np.asarray(t, dtype=float)
+    scalar = tq.ndim == 0
+    tq = np.atleast_1d(tq)
+    t0, t1 = poses[0, 0], poses[-1, 0]
+    bad = ~np.isfinite(tq) | (tq < t0 - 1e-9) | (tq > t1 + 1e-9)
+    if np.any(bad):
+        raise SessionError(
+            f"{where}: time {tq[bad][0]:.6f} s is outside the pose span [{t0:.6f}, {t1:.6f}] s"
+        )
+    if len(poses) == 1:
+        out = np.repeat(poses[:1, 1:], len(tq), axis=0)
+    else:
+        i = np.clip(np.searchsorted(poses[:, 0], tq, side="right") - 1, 0, len(poses) - 2)
+        a, b = poses[i], poses[i + 1]
+        w = ((tq - a[:, 0]) / (b[:, 0] - a[:, 0]))[:, None]
+        xy = a[:, 1:3] + w * (b[:, 1:3] - a[:, 1:3])
+        # shortest arc: interpolate the wrapped difference
+        dyaw = np.mod(b[:, 3] - a[:, 3] + np.pi, 2 * np.pi) - np.pi
+        yaw = np.mod(a[:, 3] + w[:, 0] * dyaw + np.pi, 2 * np.pi) - np.pi
+        out = np.column_stack([xy, yaw])
+    return out[0] if scalar else out
 
 
 # ---------------------------------------------------------------------------
@@ -302,6 +355,7 @@ def read_session(folder: str | Path) -> Session:
     known = {"format", "audio", "array", "camera", "environment"}
     meta = {k: v for k, v in data.items() if k not in known and isinstance(v, dict)}
     return Session(
+        source=str(root),
         audio=audio,
         sample_rate=fs,
         start_time=start,

@@ -115,6 +115,17 @@ def _front(world: World, f: int, p) -> float:
     return float((np.asarray(p, float) - world.faces_a[f]) @ world.normals[f])
 
 
+def _same_line(world: World, f: int, g: int) -> bool:
+    """Whether faces ``f`` and ``g`` lie on one line (the same face, or a thin screen's two sides).
+
+    Two reflections in a row off one line would let a path through a thin screen.
+    """
+    if f == g:
+        return True
+    nf, ng = world.normals[f], world.normals[g]
+    return abs(float(nf @ ng)) > 1 - 1e-12 and abs(_front(world, f, world.faces_a[g])) < 1e-9
+
+
 def _cross_face(world: World, f: int, p, q):
     """Point where segment ``p -> q`` crosses face ``f`` (inside its extent), else None."""
     a, b = world.faces_a[f], world.faces_b[f]
@@ -144,7 +155,7 @@ def _trace_images(world: World, images, faces, receiver):
     pts = [receiver]
     target = receiver
     for img, f in zip(images[:0:-1], faces[::-1], strict=True):
-        if _front(world, f, target) <= 0:
+        if _front(world, f, target) <= 1e-9:
             return None
         hit = _cross_face(world, f, target, img)
         if hit is None:
@@ -180,7 +191,7 @@ def plan_image_paths(world: World, source, receiver, order: int):
         nxt = []
         for images, faces in frontier:
             for f in range(world.n_faces):
-                if faces and faces[-1] == f:
+                if faces and _same_line(world, faces[-1], f):
                     continue
                 if _front(world, f, images[-1]) <= 0:
                     continue

@@ -1,0 +1,1 @@
+"""Auditory front end: sound events, arrivals, direction finding, spectra, bounds."""

@@ -1,0 +1,180 @@
+"""Direction finding: SRP-PHAT over the full circle, with sub-degree refinement.
+
+Steered response power with phase transform (DiBiase, Silverman & Brandstein
+2001), in the frequency domain, with per-channel whitening:
+
+    P(theta) = sum_f w_f | sum_m X_m(f) / |X_m(f)| exp(-j 2 pi f r_m . u(theta) / c) |^2
+
+where u is the unit vector toward the source (azimuth theta, elevation phi)
+and r_m the microphone positions (far field, plane wave). Only the bins of the
+estimated band are used (w_f = 1 there, 0 elsewhere). Refinement: a bounded
+scalar search of P around the best grid direction.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol
+
+import numpy as np
+from scipy.optimize import minimize_scalar
+
+
+class DirectionFinder(Protocol):
+    """Interface of a direction finder (ours, or a pyroomacoustics wrapper)."""
+
+    name: str
+
+    def locate(self, frames: np.ndarray, fs: float, band: tuple[float, float]) -> float:
+        """Azimuth in the array frame (radians) of the dominant source in ``frames`` (M, n)."""
+        ...
+
+
+def unit_vectors(azimuth, elevation=0.0) -> np.ndarray:
+    """Unit vectors toward directions, ``(..., 3)``."""
+    az = np.asarray(azimuth, dtype=float)
+    el = np.broadcast_to(np.asarray(elevation, dtype=float), az.shape)
+    return np.stack([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)], axis=-1)
+
+
+def whitened_spectra(frames: np.ndarray, fs: float, band, nfft: int | None = None):
+    """Band-limited, per-channel whitened spectra of a windowed frame.
+
+    Parameters
+    ----------
+    frames : (M, n) array
+        One window of every channel.
+    fs : float
+        Hz.
+    band : (f_lo, f_hi)
+        Hz.
+    nfft : int, optional
+        FFT length (default: next power of two >= 2 n).
+
+    Returns
+    -------
+    Xw : (M, F) complex
+        X_m / |X_m| in the band.
+    freqs : (F,) array
+        Hz.
+    """
+    m, n = frames.shape
+    nfft = nfft or int(2 ** np.ceil(np.log2(max(2 * n, 64))))
+    win = np.hanning(n + 2)[1:-1]
+    X = np.fft.rfft(frames * win[None, :], nfft, axis=1)
+    f = np.fft.rfftfreq(nfft, 1 / fs)
+    sel = (f >= band[0]) & (f <= band[1])
+    X = X[:, sel]
+    mag = np.abs(X)
+    floor = 1e-12 * (mag.max() if mag.size else 1.0) + 1e-300
+    return X / np.maximum(mag, floor), f[sel]
+
+
+def srp_phat(Xw, freqs, mics, c, azimuth, elevation=0.0) -> np.ndarray:
+    """SRP-PHAT of whitened spectra over directions (see module docstring).
+
+    Parameters
+    ----------
+    Xw : (M, F) complex
+        Whitened spectra.
+    freqs : (F,) array
+        Hz.
+    mics : (M, 3) array
+        Microphone positions in the array frame, metres.
+    c : float
+        m/s.
+    azimuth : (D,) array
+        Radians.
+    elevation : float or (D,) array
+        Radians.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(D,)`` power, normalised so that a perfectly coherent plane wave gives 1.
+    """
+    u = unit_vectors(azimuth, elevation).reshape(-1, 3)  # (D, 3)
+    tau = (u @ mics.T) / c  # (D, M): arrival advance of each mic
+    steer = np.exp(-2j * np.pi * freqs[None, None, :] * tau[:, :, None])  # (D, M, F)
+    y = np.einsum("dmf,mf->df", steer, Xw)
+    m, nf = Xw.shape
+    return (np.abs(y) ** 2).sum(axis=1) / max(m * m * nf, 1)
+
+
+def refine_azimuth(Xw, freqs, mics, c, az0: float, step: float, elevation=0.0):
+    """Maximum of the SRP-PHAT within ``az0 +- step`` by a bounded scalar search.
+
+    Returns
+    -------
+    (azimuth, power) : tuple of float
+        Radians (not wrapped) and the SRP there.
+    """
+
+    def neg(a):
+        return -float(srp_phat(Xw, freqs, mics, c, np.array([a]), elevation)[0])
+
+    r = minimize_scalar(
+        neg, bounds=(az0 - step, az0 + step), method="bounded", options={"xatol": 1e-5}
+    )
+    return float(r.x), -float(r.fun)
+
+
+class SrpPhat:
+    """SRP-PHAT direction finder over the full circle at a grid step, refined.
+
+    Parameters
+    ----------
+    mics : (M, 3) array
+        Array geometry, robot frame, metres.
+    c : float
+        Speed of sound, m/s.
+    step_deg : float
+        Grid step, degrees.
+    """
+
+    name = "srp-phat"
+
+    def __init__(self, mics, c: float, step_deg: float = 1.0):
+        self.mics = np.asarray(mics, dtype=float)
+        self.c = float(c)
+        self.grid = np.deg2rad(np.arange(0.0, 360.0, step_deg))
+        self.step = np.deg2rad(step_deg)
+
+    def power_map(self, frames, fs, band, elevation=0.0):
+        """SRP over the azimuth grid, ``(D,)``, and the whitened spectra used."""
+        Xw, f = whitened_spectra(frames, fs, band)
+        return srp_phat(Xw, f, self.mics, self.c, self.grid, elevation), (Xw, f)
+
+    def locate(self, frames, fs, band, elevation: float = 0.0) -> float:
+        """Refined azimuth of the strongest direction, radians in [0, 2 pi)."""
+        p, (Xw, f) = self.power_map(frames, fs, band, elevation)
+        az0 = float(self.grid[int(np.argmax(p))])
+        az, _ = refine_azimuth(Xw, f, self.mics, self.c, az0, self.step, elevation)
+        return float(np.mod(az, 2 * np.pi))
+
+
+def local_peaks(power: np.ndarray, grid: np.ndarray, min_rel: float = 0.5, min_sep: float = 0.2):
+    """Local maxima of a circular power map, strongest first.
+
+    Parameters
+    ----------
+    power : (D,) array
+    grid : (D,) array
+        Radians, uniformly spaced round the circle.
+    min_rel : float
+        Keep peaks at least this fraction of the largest.
+    min_sep : float
+        Radians; weaker peaks closer than this to a stronger one are dropped.
+
+    Returns
+    -------
+    list of (azimuth, power)
+    """
+    left, right = np.roll(power, 1), np.roll(power, -1)
+    idx = np.flatnonzero((power >= left) & (power > right) & (power >= min_rel * power.max()))
+    idx = idx[np.argsort(power[idx])[::-1]]
+    out = []
+    for i in idx:
+        a = grid[i]
+        if all(abs(np.angle(np.exp(1j * (a - b)))) >= min_sep for b, _ in out):
+            out.append((float(a), float(power[i])))
+    return out

@@ -1,0 +1,149 @@
+"""The auditory front end of a session: events, their band, and their arrivals.
+
+Everything is estimated from the recording itself: the noise floor and the
+detection threshold (:mod:`nlosloc.audio.events`), each event's band from
+its spectrum against the noise just before it, and its arrivals
+(:mod:`nlosloc.audio.arrivals`). Directions are turned into the map frame
+through the SLAM pose at each arrival's onset.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from nlosloc.audio.arrivals import Arrival, ArrivalConfig, estimate_band, extract_arrivals
+from nlosloc.audio.events import EventConfig, SoundEvent, detect_events
+from nlosloc.audio.spectra import diffraction_loss
+from nlosloc.geometry import wrap_angle
+
+
+@dataclass(frozen=True)
+class FrontEndConfig:
+    """Settings of the whole auditory front end."""
+
+    events: EventConfig = field(default_factory=EventConfig)
+    arrivals: ArrivalConfig = field(default_factory=ArrivalConfig)
+    band_snr_db: float = 10.0
+    noise_span: float = 0.1
+
+
+@dataclass
+class EventAnalysis:
+    """What the front end found in one sound event.
+
+    Attributes
+    ----------
+    event : SoundEvent
+    t : float
+        Session time of the first arrival's onset, s.
+    band : (f_lo, f_hi)
+        Hz, estimated from the event against the noise before it.
+    noise_power : float
+        Mean noise power per channel there.
+    arrivals : list of Arrival
+        Accepted arrivals (floor and ceiling echoes removed), earliest first.
+    rejected : list of Arrival
+        Arrivals judged floor or ceiling echoes.
+    direction_map : tuple
+        ``(times, grid, srp, power)`` of :func:`~nlosloc.audio.arrivals.direction_map`.
+    pose : (3,) array
+        SLAM pose at the first onset.
+    """
+
+    event: SoundEvent
+    t: float
+    band: tuple
+    noise_power: float
+    arrivals: list[Arrival]
+    rejected: list[Arrival]
+    direction_map: tuple
+    pose: np.ndarray
+
+    @property
+    def first(self) -> Arrival | None:
+        """The first arrival."""
+        return self.arrivals[0] if self.arrivals else None
+
+    def strongest_later(self) -> Arrival | None:
+        """The later arrival with the highest peak (None if there is no later arrival)."""
+        later = self.arrivals[1:]
+        return max(later, key=lambda a: a.peak) if later else None
+
+    def published_nlos_test(self) -> bool | None:
+        """The paper's test: NLOS when the first arrival is weaker than a later one."""
+        later = self.strongest_later()
+        if self.first is None or later is None:
+            return None
+        return self.first.peak < later.peak
+
+    def loss(self) -> float | None:
+        """Diffraction loss (eq. 5) between the first and the strongest later arrival, dB·Hz."""
+        later = self.strongest_later()
+        if self.first is None or later is None:
+            return None
+        return diffraction_loss(self.first, later)
+
+
+def _noise_segment(audio, fs, start, prev_stop, span):
+    """Audio of the ``span`` s just before an event (after the previous one), samples."""
+    guard = int(0.005 * fs)
+    b = max(start - guard, 1)
+    a = max(b - int(span * fs), prev_stop, 0)
+    if b - a < int(0.01 * fs):
+        a, b = 0, max(min(int(span * fs), start - guard), int(0.01 * fs))
+    return audio[a:b]
+
+
+def analyse_audio(session, cfg: FrontEndConfig | None = None, progress=None) -> list[EventAnalysis]:
+    """Run the auditory front end over a session.
+
+    Parameters
+    ----------
+    session : nlosloc.io.Session
+    cfg : FrontEndConfig, optional
+    progress : callable, optional
+        ``progress(done, total)`` after each event.
+
+    Returns
+    -------
+    list of EventAnalysis
+        In time order.
+    """
+    cfg = cfg or FrontEndConfig()
+    audio, fs = session.audio, session.sample_rate
+    events = detect_events(audio, fs, cfg.events)
+    out = []
+    prev_stop = 0
+    for k, ev in enumerate(events):
+        noise = _noise_segment(audio, fs, ev.start, prev_stop, cfg.noise_span)
+        seg = audio[ev.start : ev.start + int(0.01 * fs)]
+        band = estimate_band(seg, noise, fs, cfg.band_snr_db)
+        noise_power = float(np.mean(np.asarray(noise, dtype=float) ** 2))
+        arrivals, dmap = extract_arrivals(
+            audio,
+            fs,
+            ev.start,
+            session.array,
+            session.speed_of_sound,
+            band,
+            noise_power,
+            cfg.arrivals,
+            t0=session.start_time,
+        )
+        prev_stop = ev.stop
+        if not arrivals:
+            continue
+        kept = [a for a in arrivals if not a.vertical]
+        rejected = [a for a in arrivals if a.vertical]
+        for a in arrivals:
+            yaw = session.pose_at(a.onset)[2]
+            a.azimuth_map = float(wrap_angle(a.azimuth + yaw))
+        t = kept[0].onset if kept else arrivals[0].onset
+        out.append(
+            EventAnalysis(ev, t, band, noise_power, kept, rejected, dmap, session.pose_at(t))
+        )
+        if progress:
+            progress(k + 1, len(events))
+    return out
