@@ -39,7 +39,9 @@ class ArrivalConfig:
     hop : float
         Direction-map hop.
     span : float
-        How long after the first onset arrivals are sought.
+        How long after the detector's onset arrivals are sought.
+    lookback : float
+        How long before the detector's onset arrivals are sought.
     rise_db : float
         Rise of a direction's power that makes a new arrival.
     memory : float
@@ -65,6 +67,7 @@ class ArrivalConfig:
     frame: float = 1.0e-3
     hop: float = 0.25e-3
     span: float = 0.04
+    lookback: float = 0.02
     rise_db: float = 6.0
     memory: float = 2.0e-3
     same_direction: float = np.deg2rad(10.0)
@@ -117,41 +120,50 @@ class Arrival:
     azimuth_map: float | None = None
 
 
-def estimate_band(segment: np.ndarray, noise: np.ndarray, fs: float, min_snr_db: float = 10.0):
+def estimate_band(segment: np.ndarray, noise: np.ndarray, fs: float, min_snr_db: float = 6.0):
     """The band where an event stands above the noise.
 
     Parameters
     ----------
     segment : (n, M) array
-        Audio of an event.
+        Audio of an event (its whole length: the later, stronger arrivals help).
     noise : (k, M) array
         Audio of noise only (same channels).
     fs : float
         Hz.
     min_snr_db : float
-        A frequency belongs to the band when the event's power spectral density
-        exceeds the noise's by this much.
+        A frequency belongs to the band when the event's power spectral density,
+        smoothed over 500 Hz, exceeds the noise's by this much.
 
     Returns
     -------
     (f_lo, f_hi) : tuple of float
-        Hz; the 2nd and 98th percentiles of the event's excess energy over those
-        frequencies, clipped to [100 Hz, 0.45 fs].
+        Hz; the run of such frequencies (one-bin gaps bridged) that holds the
+        most excess energy, clipped to [100 Hz, 0.45 fs]; at least an octave wide.
     """
-    nfft = 1024
     from scipy.signal import welch
 
-    f, pe = welch(segment, fs, nperseg=min(nfft, len(segment)), axis=0)
-    _, pn = welch(noise, fs, nperseg=min(nfft, len(noise)), axis=0)
-    pe, pn = pe.mean(axis=1), np.interp(f, _, pn.mean(axis=1))
-    excess = np.where(pe > pn * 10 ** (min_snr_db / 10), pe - pn, 0.0)
-    excess[(f < 100.0) | (f > 0.45 * fs)] = 0.0
-    if excess.sum() <= 0:
-        return (max(100.0, 0.02 * fs), 0.45 * fs)
-    cdf = np.cumsum(excess) / excess.sum()
-    lo = float(f[np.searchsorted(cdf, 0.02)])
-    hi = float(f[min(np.searchsorted(cdf, 0.98), len(f) - 1)])
-    return (lo, max(hi, lo + 2 * fs / nfft))
+    nper = int(min(256, len(segment), len(noise)))
+    f, pe = welch(segment, fs, nperseg=nper, axis=0)
+    _, pn = welch(noise, fs, nperseg=nper, axis=0)
+    pe, pn = pe.mean(axis=1), pn.mean(axis=1)
+    # smooth the SNR over ~500 Hz so single noisy bins do not decide
+    width = max(int(round(500.0 / (f[1] - f[0]))) | 1, 3)
+    kern = np.ones(width) / width
+    pe_s, pn_s = np.convolve(pe, kern, "same"), np.convolve(pn, kern, "same")
+    ok = (pe_s > pn_s * 10 ** (min_snr_db / 10)) & (f >= 100.0) & (f <= 0.45 * fs)
+    if not ok.any():
+        return (max(100.0, 0.01 * fs), 0.45 * fs)
+    # the run of such bins (gaps of one bin bridged) holding the most excess energy
+    bridged = ok | (np.convolve(ok, [1, 0, 1], "same") == 2)
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], bridged.astype(int), [0]])))
+    runs = list(zip(edges[::2], edges[1::2], strict=True))
+    excess = np.maximum(pe_s - pn_s, 0.0)
+    i0, i1 = max(runs, key=lambda r: excess[r[0] : r[1]].sum())
+    lo, hi = float(f[i0]), float(f[i1 - 1])
+    lo = max(lo, 100.0)
+    hi = min(max(hi, 2 * lo), 0.45 * fs)
+    return (lo, hi)
 
 
 def beam(audio_seg: np.ndarray, fs: float, mics, c: float, azimuth: float, elevation=0.0):
@@ -335,6 +347,29 @@ def _band_spectra(frames: np.ndarray, fs: float, band):
     return X, f[sel], power
 
 
+@dataclass(frozen=True)
+class NoiseReference:
+    """What noise alone looks like to the direction map.
+
+    Attributes
+    ----------
+    power : float
+        Median in-band power per channel of a noise window.
+    coherence : float
+        Largest SRP-PHAT peak a noise window reached.
+    """
+
+    power: float
+    coherence: float
+
+
+def noise_reference(noise: np.ndarray, fs: float, mics, c: float, band, cfg=None):
+    """Measure the in-band power and SRP peaks of noise-only audio ``(n, M)``."""
+    cfg = cfg or ArrivalConfig()
+    _, _, srp, power = direction_map(np.asarray(noise, dtype=float), fs, mics, c, band, cfg)
+    return NoiseReference(float(np.median(power)), float(np.max(srp.max(axis=1))))
+
+
 def extract_arrivals(
     audio: np.ndarray,
     fs: float,
@@ -342,11 +377,16 @@ def extract_arrivals(
     mics,
     c: float,
     band,
-    noise_power: float,
+    noise: NoiseReference,
     cfg: ArrivalConfig | None = None,
     t0: float = 0.0,
+    earliest: int = 0,
 ):
     """Arrivals of the event whose first crossing of the detector is at sample ``start``.
+
+    The search starts ``cfg.lookback`` before the detector's onset (not before
+    ``earliest``): at a low SNR the detector may only fire on a stronger, later
+    arrival, and the weaker first arrival is then found in the direction map.
 
     Parameters
     ----------
@@ -362,11 +402,13 @@ def extract_arrivals(
         m/s.
     band : (f_lo, f_hi)
         Hz.
-    noise_power : float
-        Mean noise power per channel (same units as audio^2).
+    noise : NoiseReference
+        In-band noise power and SRP peak of noise alone.
     cfg : ArrivalConfig, optional
     t0 : float
         Session time of sample 0, s.
+    earliest : int
+        First sample that may belong to this event (e.g. the previous event's end).
 
     Returns
     -------
@@ -377,20 +419,16 @@ def extract_arrivals(
     """
     cfg = cfg or ArrivalConfig()
     mics = np.asarray(mics, dtype=float)
-    pre = int(round(0.003 * fs))
-    a = max(start - pre, 0)
+    a = max(start - int(round(cfg.lookback * fs)), earliest, 0)
     b = min(start + int(round(cfg.span * fs)), audio.shape[0])
     seg = np.asarray(audio[a:b], dtype=float)
     times, grid, srp, power = direction_map(seg, fs, mics, c, band, cfg)
-    # the in-band noise power: from the windows before the detector's onset
-    n_pre = max(int((pre / fs - cfg.frame) / cfg.hop), 1)
-    noise = max(float(np.median(power[:n_pre])), 1e-300) if n_pre < len(times) else noise_power
+    coh_floor = 1.2 * noise.coherence
+    noise = max(noise.power, 1e-300)
     # directional power: the window's power shared out by the SRP map
     dpow = srp * power[:, None]
     mem = max(int(round(cfg.memory / cfg.hop)), 1)
     persist = max(int(round(cfg.frame / cfg.hop)), 1)
-    # the SRP peak that noise alone reaches, from the same windows
-    coh_floor = 1.2 * float(np.max(srp[:n_pre].max(axis=1))) if n_pre < len(times) else 0.0
     tol = max(int(round(np.deg2rad(3.0) / cfg.grid_step)), 1)
     candidates = []
     for k in range(len(times)):

@@ -26,6 +26,12 @@ class EventConfig:
     ----------
     window : float
         Power smoothing window, s.
+    preemphasis : float
+        The detector looks at y[n] = x[n] - a x[n-1] (a first-order high-pass that
+        whitens the usual 1/f ambient noise and favours the click's sharp onset).
+    tail_margin_db : float
+        The threshold is also at least this far above the largest smoothed noise
+        power seen in the quietest half of the blocks (a data-driven tail).
     block : float
         Block length for the noise-floor statistics, s.
     floor_span : float
@@ -45,6 +51,8 @@ class EventConfig:
     """
 
     window: float = 0.5e-3
+    preemphasis: float = 0.97
+    tail_margin_db: float = 1.5
     block: float = 0.02
     floor_span: float = 1.0
     floor_quantile: float = 0.25
@@ -80,7 +88,7 @@ class SoundEvent:
     threshold: float
 
 
-def smoothed_power(audio: np.ndarray, fs: float, window: float) -> np.ndarray:
+def smoothed_power(audio: np.ndarray, fs: float, window: float, preemphasis: float = 0.0):
     """Mean power per channel, smoothed with a centred moving average.
 
     Parameters
@@ -90,13 +98,18 @@ def smoothed_power(audio: np.ndarray, fs: float, window: float) -> np.ndarray:
         Hz.
     window : float
         s.
+    preemphasis : float
+        Coefficient a of y[n] = x[n] - a x[n-1] applied first (0: none).
 
     Returns
     -------
     numpy.ndarray
         ``(n_samples,)`` power.
     """
-    p = np.mean(np.asarray(audio, dtype=float) ** 2, axis=1)
+    x = np.asarray(audio, dtype=float)
+    if preemphasis:
+        x = np.concatenate([x[:1], x[1:] - preemphasis * x[:-1]], axis=0)
+    p = np.mean(x**2, axis=1)
     w = max(int(round(window * fs)), 1)
     return ndimage.uniform_filter1d(p, w, mode="nearest")
 
@@ -126,6 +139,10 @@ def noise_floor(power: np.ndarray, fs: float, cfg: EventConfig):
     mean_over_median = 1.0 / max(stats.gamma.median(nu / 2, scale=2 / nu), 1e-12)
     floor_b = floor_b * mean_over_median
     k = max(stats.gamma.isf(cfg.false_alarm, nu / 2, scale=2 / nu), 10 ** (cfg.min_rise_db / 10))
+    # the largest excursion of the quiet blocks above their own floor, with a margin
+    quiet_floor = np.repeat(floor_b[med <= np.median(med)], quiet.shape[1]).reshape(quiet.shape)
+    tail = float(np.max(quiet / np.maximum(quiet_floor, 1e-300))) if quiet.size else 0.0
+    k = max(k, tail * 10 ** (cfg.tail_margin_db / 10))
     centres = (np.arange(nb) + 0.5) * b
     floor = np.interp(np.arange(len(power)), centres, floor_b)
     return floor, k * floor, nu
@@ -148,7 +165,7 @@ def detect_events(audio: np.ndarray, fs: float, cfg: EventConfig | None = None) 
         In time order.
     """
     cfg = cfg or EventConfig()
-    power = smoothed_power(audio, fs, cfg.window)
+    power = smoothed_power(audio, fs, cfg.window, cfg.preemphasis)
     floor, thr, _ = noise_floor(power, fs, cfg)
     above = power > thr
     quiet_n = max(int(cfg.quiet * fs), 1)

@@ -9,11 +9,18 @@ through the SLAM pose at each arrival's onset.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from nlosloc.audio.arrivals import Arrival, ArrivalConfig, estimate_band, extract_arrivals
+from nlosloc.audio.arrivals import (
+    Arrival,
+    ArrivalConfig,
+    estimate_band,
+    extract_arrivals,
+    noise_reference,
+)
 from nlosloc.audio.events import EventConfig, SoundEvent, detect_events
 from nlosloc.audio.spectra import diffraction_loss
 from nlosloc.geometry import wrap_angle
@@ -25,7 +32,7 @@ class FrontEndConfig:
 
     events: EventConfig = field(default_factory=EventConfig)
     arrivals: ArrivalConfig = field(default_factory=ArrivalConfig)
-    band_snr_db: float = 10.0
+    band_snr_db: float = 6.0
     noise_span: float = 0.1
 
 
@@ -86,9 +93,9 @@ class EventAnalysis:
         return diffraction_loss(self.first, later)
 
 
-def _noise_segment(audio, fs, start, prev_stop, span):
-    """Audio of the ``span`` s just before an event (after the previous one), samples."""
-    guard = int(0.005 * fs)
+def _noise_segment(audio, fs, start, prev_stop, span, lookback):
+    """Audio of ``span`` s before an event's search window (after the previous event)."""
+    guard = int((lookback + 0.005) * fs)
     b = max(start - guard, 1)
     a = max(b - int(span * fs), prev_stop, 0)
     if b - a < int(0.01 * fs):
@@ -117,10 +124,19 @@ def analyse_audio(session, cfg: FrontEndConfig | None = None, progress=None) -> 
     out = []
     prev_stop = 0
     for k, ev in enumerate(events):
-        noise = _noise_segment(audio, fs, ev.start, prev_stop, cfg.noise_span)
-        seg = audio[ev.start : ev.start + int(0.01 * fs)]
+        noise = _noise_segment(
+            audio, fs, ev.start, prev_stop, cfg.noise_span, cfg.arrivals.lookback
+        )
+        seg = audio[ev.start : ev.start + int(cfg.arrivals.span * fs)]
         band = estimate_band(seg, noise, fs, cfg.band_snr_db)
-        noise_power = float(np.mean(np.asarray(noise, dtype=float) ** 2))
+        ref = noise_reference(
+            noise,
+            fs,
+            session.array,
+            session.speed_of_sound,
+            band,
+            dataclasses.replace(cfg.arrivals, hop=cfg.arrivals.frame),
+        )
         arrivals, dmap = extract_arrivals(
             audio,
             fs,
@@ -128,10 +144,12 @@ def analyse_audio(session, cfg: FrontEndConfig | None = None, progress=None) -> 
             session.array,
             session.speed_of_sound,
             band,
-            noise_power,
+            ref,
             cfg.arrivals,
             t0=session.start_time,
+            earliest=prev_stop,
         )
+        noise_power = ref.power
         prev_stop = ev.stop
         if not arrivals:
             continue
