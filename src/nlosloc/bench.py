@@ -110,3 +110,184 @@ def bench_simulate(
         out["by_mics"].append({"mics": m, **time_simulation(s, repeat)})
         tick()
     return out
+
+
+def scene_at_snr(spec: str, snr_db: float, seed: int = 0) -> Scene:
+    """A scene with its noise set so that the first arrival's SNR is ``snr_db``.
+
+    The SNR is measured by the front end (in-band power over the first
+    arrival's first millisecond against the in-band noise) on a nearly
+    noiseless run, then the noise is scaled to reach the target.
+    """
+    from nlosloc.audio.frontend import analyse_audio
+
+    scene = load_scene(spec)
+    quiet = dataclasses.replace(scene, noise_rms=1e-5, seed=seed)
+    an = analyse_audio(simulate(quiet).session)
+    snr0 = float(np.median([e.arrivals[0].snr_db for e in an if e.arrivals]))
+    return dataclasses.replace(scene, noise_rms=1e-5 * 10 ** ((snr0 - snr_db) / 20), seed=seed)
+
+
+def bench_doa(
+    positions=range(1, 10), snrs=(None, 10.0), windows=(1e-3, 2e-3), seeds=(0,), progress=None
+) -> list[dict]:
+    """Direction-finding accuracy and time: our SRP-PHAT against pyroomacoustics' SRP, NormMUSIC.
+
+    Every method gets the same window of every detected arrival (the first two
+    of each event): ``window`` s from 4 samples before the onset the front end
+    found. Errors are against the true path matched by the scorer.
+
+    Parameters
+    ----------
+    positions : iterable of int
+        Chamber positions.
+    snrs : iterable of float or None
+        First-arrival SNR (dB) to set; None keeps the scene's noise.
+    windows : iterable of float
+        Window lengths, s.
+    seeds : iterable of int
+    progress : callable, optional
+
+    Returns
+    -------
+    list of dict
+        One row per (method, window, snr): ``rms_deg``, ``max_deg``, ``median_ms``, ``n``.
+    """
+    from nlosloc.audio.beamform import SrpPhat
+    from nlosloc.audio.evaluate import score_arrivals
+    from nlosloc.audio.frontend import analyse_audio
+    from nlosloc.audio.peers import PraDirectionFinder
+
+    rows: dict = {}
+    jobs = [(k, snr, seed) for k in positions for snr in snrs for seed in seeds]
+    for done, (k, snr, seed) in enumerate(jobs, start=1):
+        spec = f"chamber:{k}"
+        scene = (
+            dataclasses.replace(load_scene(spec), seed=seed)
+            if snr is None
+            else scene_at_snr(spec, snr, seed)
+        )
+        sim = simulate(scene)
+        s = sim.session
+        fs, c = s.sample_rate, s.speed_of_sound
+        analyses = analyse_audio(s)
+        scores = score_arrivals(sim, analyses)
+        for an, rec_k in zip(analyses, range(len(sim.events)), strict=False):
+            for j, arr in enumerate(an.arrivals[:2]):
+                sc = next(x for x in scores if x.event == rec_k and x.index == j)
+                if sc.kind == "missing":
+                    continue
+                true_az = arr.azimuth - np.deg2rad(sc.azimuth_error)
+                for w in windows:
+                    n = int(round(w * fs))
+                    nfft = 32 if n <= 48 else 64
+                    finders = [
+                        SrpPhat(s.array, c),
+                        PraDirectionFinder("SRP", s.array, c, fs, nfft),
+                        PraDirectionFinder("NormMUSIC", s.array, c, fs, nfft),
+                    ]
+                    n0 = int(round((arr.onset - s.start_time) * fs)) - 4
+                    frames = np.asarray(s.audio[n0 : n0 + n].T, dtype=float)
+                    for f in finders:
+                        t = time.perf_counter()
+                        az = f.locate(frames, fs, an.band)
+                        dt = time.perf_counter() - t
+                        err = float(np.degrees(np.angle(np.exp(1j * (az - true_az)))))
+                        key = (f.name, w, "scene" if snr is None else snr)
+                        rows.setdefault(key, {"err": [], "t": []})
+                        rows[key]["err"].append(err)
+                        rows[key]["t"].append(dt)
+        if progress:
+            progress(done, len(jobs))
+    out = []
+    for (name, w, snr), v in rows.items():
+        e = np.array(v["err"])
+        out.append(
+            {
+                "method": name,
+                "window_ms": w * 1e3,
+                "snr": snr,
+                "n": len(e),
+                "rms_deg": float(np.sqrt(np.mean(e**2))),
+                "max_deg": float(np.max(np.abs(e))),
+                "median_ms": float(np.median(v["t"]) * 1e3),
+            }
+        )
+    return out
+
+
+def bench_frontend(positions=range(1, 10), snrs=(None, 20.0, 10.0), seeds=(0, 1), progress=None):
+    """Accuracy of the auditory front end on the chamber, beside the Cramér–Rao bound.
+
+    Parameters
+    ----------
+    positions : iterable of int
+    snrs : iterable of float or None
+        First-arrival SNR to set (dB); None keeps the scene's own noise.
+    seeds : iterable of int
+    progress : callable, optional
+
+    Returns
+    -------
+    list of dict
+        One row per (snr, arrival rank): RMS and max direction error (deg), RMS and
+        max onset error (samples), misses, the median CRB (deg) for the arrivals'
+        own SNR, band and 1 ms window, the published NLOS test's accuracy and the
+        front end's time per event (ms).
+    """
+    from nlosloc.audio.bounds import crb_azimuth_uca
+    from nlosloc.audio.evaluate import score_arrivals, summarize
+    from nlosloc.audio.frontend import FrontEndConfig, analyse_audio
+
+    cfg = FrontEndConfig()
+    out = []
+    jobs = [(snr, k, seed) for snr in snrs for k in positions for seed in seeds]
+    acc: dict = {}
+    for done, (snr, k, seed) in enumerate(jobs, start=1):
+        spec = f"chamber:{k}"
+        scene = (
+            dataclasses.replace(load_scene(spec), seed=seed)
+            if snr is None
+            else scene_at_snr(spec, snr, seed)
+        )
+        sim = simulate(scene)
+        t = time.perf_counter()
+        analyses = analyse_audio(sim.session, cfg)
+        dt = (time.perf_counter() - t) / max(len(analyses), 1)
+        a = acc.setdefault(snr, {"scores": [], "crb": {0: [], 1: []}, "dec": [], "t": []})
+        a["scores"] += score_arrivals(sim, analyses)
+        a["t"].append(dt)
+        radius = float(np.median(np.hypot(scene.array[:, 0], scene.array[:, 1])))
+        for an in analyses:
+            a["dec"].append(an.published_nlos_test() == (k > 1))
+            for j, arr in enumerate(an.arrivals[:2]):
+                rho = 10 ** (arr.snr_db / 10) - 1  # the measured SNR counts the noise too
+                a["crb"][j].append(
+                    np.degrees(
+                        crb_azimuth_uca(
+                            len(scene.array),
+                            radius,
+                            max(rho, 1e-3),
+                            cfg.arrivals.direction_window,
+                            an.band[0],
+                            an.band[1],
+                            scene.speed_of_sound,
+                        )
+                    )
+                )
+        if progress:
+            progress(done, len(jobs))
+    for snr, a in acc.items():
+        summ = summarize(a["scores"])
+        for j, s in summ.items():
+            out.append(
+                {
+                    "snr": "scene" if snr is None else snr,
+                    "arrival": j + 1,
+                    **s,
+                    "crb_deg": float(np.median(a["crb"][j])) if a["crb"][j] else float("nan"),
+                    "nlos_test_accuracy": float(np.mean(a["dec"])),
+                    "ms_per_event": float(np.median(a["t"]) * 1e3),
+                }
+            )
+    return out

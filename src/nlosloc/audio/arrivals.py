@@ -304,8 +304,19 @@ class _Steering:
         return (np.abs(y) ** 2).sum(axis=1) / (self.m**2 * Xw.shape[2])
 
 
-def direction_map(seg: np.ndarray, fs: float, mics, c: float, band, cfg: ArrivalConfig):
+def direction_map(
+    seg: np.ndarray,
+    fs: float,
+    mics,
+    c: float,
+    band,
+    cfg: ArrivalConfig,
+    min_power: float | None = None,
+):
     """Short-time SRP-PHAT map of an event segment.
+
+    Windows whose in-band power is at most ``min_power`` are not steered (their
+    SRP is left at 0).
 
     Returns
     -------
@@ -323,9 +334,13 @@ def direction_map(seg: np.ndarray, fs: float, mics, c: float, band, cfg: Arrival
     starts = np.arange(0, max(seg.shape[0] - fl, 1), hop)
     frames = np.stack([seg[s : s + fl].T for s in starts])  # (K, M, fl)
     X, f, power = _band_spectra(frames, fs, band)
-    Xw = X / np.maximum(np.abs(X), 1e-30)
     grid = np.arange(0.0, 2 * np.pi, cfg.grid_step)
-    srp = _Steering(mics, c, f, grid).power(Xw)
+    srp = np.zeros((len(starts), len(grid)))
+    # steer only the windows that stand above the quietest (the rest cannot hold an arrival)
+    loud = power > (min_power if min_power is not None else -np.inf)
+    if loud.any():
+        Xl = X[loud]
+        srp[loud] = _Steering(mics, c, f, grid).power(Xl / np.maximum(np.abs(Xl), 1e-30))
     return starts / fs, grid, srp, power
 
 
@@ -337,7 +352,7 @@ def _band_spectra(frames: np.ndarray, fs: float, band):
     of anti-aliasing filters, must not look like an arrival.
     """
     n = frames.shape[-1]
-    nfft = int(2 ** np.ceil(np.log2(2 * n)))
+    nfft = int(2 ** np.ceil(np.log2(n)))
     win = np.hanning(n + 2)[1:-1]
     X = np.fft.rfft(frames * win, nfft, axis=-1)
     f = np.fft.rfftfreq(nfft, 1 / fs)
@@ -422,7 +437,8 @@ def extract_arrivals(
     a = max(start - int(round(cfg.lookback * fs)), earliest, 0)
     b = min(start + int(round(cfg.span * fs)), audio.shape[0])
     seg = np.asarray(audio[a:b], dtype=float)
-    times, grid, srp, power = direction_map(seg, fs, mics, c, band, cfg)
+    thr = max(noise.power, 1e-300) * 10 ** (cfg.min_snr_db / 10)
+    times, grid, srp, power = direction_map(seg, fs, mics, c, band, cfg, min_power=thr)
     coh_floor = 1.2 * noise.coherence
     noise = max(noise.power, 1e-300)
     # directional power: the window's power shared out by the SRP map
@@ -492,10 +508,12 @@ def _measure(seg, fs, mics, c, band, noise, az, tc, fl, cfg: ArrivalConfig):
     if len(win) < 16:
         return None
     Xw, f = whitened_spectra(win.T, fs, band)
-    local = az + np.deg2rad(np.arange(-8.0, 8.5, 0.5))
-    p = srp_phat(Xw, f, mics, c, local)
-    az1 = float(local[int(np.argmax(p))])
-    az1, coh = refine_azimuth(Xw, f, mics, c, az1, np.deg2rad(0.5))
+    # the full circle on this window; of its peaks, the one nearest the candidate
+    grid = np.arange(0.0, 2 * np.pi, cfg.grid_step)
+    p = srp_phat(Xw, f, mics, c, grid)
+    peaks = local_peaks(p, grid, min_rel=0.5, min_sep=cfg.same_direction)
+    az1 = min(peaks, key=lambda q: abs(np.angle(np.exp(1j * (q[0] - az)))))[0]
+    az1, coh = refine_azimuth(Xw, f, mics, c, az1, cfg.grid_step)
     el = None
     vertical = False
     if np.ptp(mics[:, 2]) > 0.01:

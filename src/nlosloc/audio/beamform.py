@@ -172,9 +172,14 @@ def local_peaks(power: np.ndarray, grid: np.ndarray, min_rel: float = 0.5, min_s
     left, right = np.roll(power, 1), np.roll(power, -1)
     idx = np.flatnonzero((power >= left) & (power > right) & (power >= min_rel * power.max()))
     idx = idx[np.argsort(power[idx])[::-1]]
-    out = []
+    out: list[tuple[float, float]] = []
+    kept = []
     for i in idx:
         a = grid[i]
-        if all(abs(np.angle(np.exp(1j * (a - b)))) >= min_sep for b, _ in out):
-            out.append((float(a), float(power[i])))
+        if kept:
+            d = np.abs(np.mod(a - np.array(kept) + np.pi, 2 * np.pi) - np.pi)
+            if d.min() < min_sep:
+                continue
+        kept.append(a)
+        out.append((float(a), float(power[i])))
     return out
