@@ -148,3 +148,61 @@ def test_cramer_rao_bound_matches_the_notes_example():
     assert np.degrees(crb_azimuth_uca(8, 0.05, 10.0, 0.01, 1000, 8000, 343.0)) == pytest.approx(
         0.17, abs=0.01
     )
+
+
+def _two_storey():
+    phi = 2 * np.pi * np.arange(8) / 8
+    lower = np.column_stack([0.1 * np.cos(phi), 0.1 * np.sin(phi), np.full(8, 0.95)])
+    upper = np.column_stack(
+        [0.1 * np.cos(phi + np.pi / 8), 0.1 * np.sin(phi + np.pi / 8), np.full(8, 1.05)]
+    )
+    return np.vstack([lower, upper])
+
+
+@pytest.mark.parametrize(("elevation_deg", "vertical"), [(0.0, False), (-40.0, True), (45.0, True)])
+def test_two_storey_array_flags_steep_arrivals(elevation_deg, vertical):
+    from nlosloc.audio.arrivals import extract_arrivals, noise_reference
+    from nlosloc.audio.beamform import unit_vectors
+    from nlosloc.signals import clicker_pulse
+
+    rng = np.random.default_rng(11)
+    mics = _two_storey() - [0, 0, 1.0]
+    n = int(0.08 * FS)
+    u = unit_vectors(np.deg2rad(30.0), np.deg2rad(elevation_deg))
+    pulse = clicker_pulse(FS)
+    f = np.fft.rfftfreq(n, 1 / FS)
+    t0 = 0.04
+    P = np.fft.rfft(pulse, n)
+    # plane wave: mic m hears it earlier by r_m . u / c
+    X = P[None, :] * np.exp(-2j * np.pi * f[None, :] * (t0 - (mics @ u)[:, None] / 343.0))
+    audio = np.fft.irfft(X, n, axis=1).T + 1e-3 * rng.normal(size=(n, len(mics)))
+    band = (500.0, 9000.0)
+    ref = noise_reference(audio[: int(0.01 * FS)], FS, mics, 343.0, band)
+    arrs, _ = extract_arrivals(audio, FS, int(t0 * FS), mics, 343.0, band, ref)
+    assert len(arrs) >= 1
+    a = arrs[0]
+    assert a.onset == pytest.approx(t0, abs=3 / FS)
+    assert np.degrees(a.elevation) == pytest.approx(elevation_deg, abs=8.0)
+    assert a.vertical is vertical
+    assert np.degrees(a.azimuth) == pytest.approx(30.0, abs=1.5)
+
+
+def test_floor_and_ceiling_echoes_never_kept_with_a_two_storey_array():
+    scene = load_scene("chamber:5")
+    scene = dataclasses.replace(
+        scene,
+        array=_two_storey(),
+        paths=dataclasses.replace(
+            scene.paths, floor_reflection=0.8, ceiling_height=2.6, ceiling_reflection=0.7
+        ),
+    )
+    sim = simulate(scene)
+    analyses = analyse_audio(sim.session)
+    assert len(analyses) == len(sim.events)
+    c = scene.speed_of_sound
+    for an, rec in zip(analyses, sim.events, strict=True):
+        for a in an.arrivals:
+            # the nearest true path in time, among all, is an in-plane one
+            near = min(rec.centre_paths, key=lambda p: abs(rec.t + p.delay(c) - a.onset))
+            assert near.vertical == "none"
+        assert an.arrivals[0].elevation == pytest.approx(0.0, abs=np.deg2rad(10))

@@ -340,7 +340,16 @@ def direction_map(
     loud = power > (min_power if min_power is not None else -np.inf)
     if loud.any():
         Xl = X[loud]
-        srp[loud] = _Steering(mics, c, f, grid).power(Xl / np.maximum(np.abs(Xl), 1e-30))
+        Xl = Xl / np.maximum(np.abs(Xl), 1e-30)
+        if np.ptp(mics[:, 2]) > 0.01:
+            # a vertical aperture: the map is the best over a few elevations, so that floor
+            # and ceiling echoes show up (to be recognised and rejected) instead of hiding
+            els = np.deg2rad(np.array([-60.0, -30.0, 0.0, 30.0, 60.0]))
+            az2, el2 = np.meshgrid(grid, els)
+            p = _Steering(mics, c, f, az2.ravel(), el2.ravel()).power(Xl)
+            srp[loud] = p.reshape(len(Xl), len(els), len(grid)).max(axis=1)
+        else:
+            srp[loud] = _Steering(mics, c, f, grid).power(Xl)
     return starts / fs, grid, srp, power
 
 
@@ -466,22 +475,29 @@ def extract_arrivals(
                 candidates.append((times[k], az))
     arrivals: list[Arrival] = []
     fl = int(round(cfg.frame * fs))
+    vertical_aperture = np.ptp(mics[:, 2]) > 0.01
     for tc, az in candidates:
-        if any(
+        # the tail of an arrival already found (with a vertical aperture, measure it anyway:
+        # it may be a floor or ceiling echo, to be recognised and rejected)
+        tail = any(
             abs(np.angle(np.exp(1j * (az - x.azimuth)))) < cfg.same_direction
             and 0 <= tc - (x.onset - t0 - a / fs) < cfg.same_time + cfg.frame
             for x in arrivals
-        ):
+            if not x.vertical
+        )
+        if tail and not vertical_aperture:
             continue
         arr = _measure(seg, fs, mics, c, band, noise, az, tc, fl, cfg)
         if arr is None:
             continue
         arr.onset += t0 + a / fs
-        if any(
+        same = any(
             abs(np.angle(np.exp(1j * (arr.azimuth - x.azimuth)))) < cfg.same_direction
             and abs(arr.onset - x.onset) < cfg.same_time
+            and x.vertical == arr.vertical
             for x in arrivals
-        ):
+        )
+        if same or (tail and not arr.vertical):
             continue
         arrivals.append(arr)
         if len(arrivals) >= cfg.max_arrivals:
@@ -510,19 +526,41 @@ def _measure(seg, fs, mics, c, band, noise, az, tc, fl, cfg: ArrivalConfig):
     Xw, f = whitened_spectra(win.T, fs, band)
     # the full circle on this window; of its peaks, the one nearest the candidate
     grid = np.arange(0.0, 2 * np.pi, cfg.grid_step)
-    p = srp_phat(Xw, f, mics, c, grid)
+    has_elevation = np.ptp(mics[:, 2]) > 0.01
+    if has_elevation:
+        # azimuth x elevation; the azimuth profile is the best over elevation
+        els = np.deg2rad(np.arange(-70.0, 71.0, 5.0))
+        az2, el2 = np.meshgrid(grid, els)
+        pm = srp_phat(Xw, f, mics, c, az2.ravel(), el2.ravel()).reshape(len(els), len(grid))
+        p = pm.max(axis=0)
+    else:
+        p = srp_phat(Xw, f, mics, c, grid)
     peaks = local_peaks(p, grid, min_rel=0.5, min_sep=cfg.same_direction)
     az1 = min(peaks, key=lambda q: abs(np.angle(np.exp(1j * (q[0] - az)))))[0]
-    az1, coh = refine_azimuth(Xw, f, mics, c, az1, cfg.grid_step)
     el = None
     vertical = False
-    if np.ptp(mics[:, 2]) > 0.01:
-        els = np.deg2rad(np.arange(-70.0, 71.0, 2.0))
-        pe = srp_phat(Xw, f, mics, c, np.full(els.shape, az1), els)
-        el = float(els[int(np.argmax(pe))])
-        vertical = abs(el) > cfg.max_elevation
+    if has_elevation:
+        # the elevation at that azimuth (1 degree), then the azimuth at that elevation
+        i = int(round(az1 / cfg.grid_step)) % len(grid)
+        e0 = float(els[int(np.argmax(pm[:, i]))])
+        fine = e0 + np.deg2rad(np.arange(-5.0, 5.5, 1.0))
+        pe = srp_phat(Xw, f, mics, c, np.full(fine.shape, az1), fine)
+        el = float(fine[int(np.argmax(pe))])
+    az1, coh = refine_azimuth(Xw, f, mics, c, az1, cfg.grid_step, 0.0 if el is None else el)
+    if has_elevation:
+        vertical = bool(abs(el) > cfg.max_elevation)
+        # re-time it on the beam toward its full direction
+        y = beam(seg[lo:hi], fs, mics, c, az1, el)
+        onset = lo + leading_edge(y, aic_onset(y), noise_sd, int(round(cfg.frame * fs)))
     # level and spectrum from the beam toward the refined direction
-    yb = beam(seg[s0 : min(s0 + max(dw, int(cfg.spectrum_window * fs)) + 32, n)], fs, mics, c, az1)
+    yb = beam(
+        seg[s0 : min(s0 + max(dw, int(cfg.spectrum_window * fs)) + 32, n)],
+        fs,
+        mics,
+        c,
+        az1,
+        0.0 if el is None else el,
+    )
     peak = float(np.max(np.abs(yb[:dw]))) if len(yb) else 0.0
     snr = 10 * np.log10(max(float(_band_spectra(win.T, fs, band)[2]), 1e-300) / noise)
     sw = min(int(round(cfg.spectrum_window * fs)), len(yb))
