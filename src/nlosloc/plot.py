@@ -171,3 +171,91 @@ def save_simulation_figure(sim, path, event: int = 0):
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def plot_event_signals(session, analysis, ax=None, channels=None, before=0.002, after=0.02):
+    """Microphone signals of one detected event with its arrivals marked (the paper's Fig. 10).
+
+    Parameters
+    ----------
+    session : nlosloc.io.Session
+    analysis : nlosloc.audio.frontend.EventAnalysis
+    ax : matplotlib axes, optional
+    channels : list of int, optional
+        Default: all.
+    before, after : float
+        Seconds shown before the first arrival and after the last.
+
+    Returns
+    -------
+    matplotlib axes
+    """
+    ax = _axes(ax, figsize=(8, 6))
+    fs = session.sample_rate
+    arrs = analysis.arrivals
+    t_first = analysis.t
+    t_last = arrs[-1].onset if arrs else t_first
+    n0 = int(max((t_first - before - session.start_time) * fs, 0))
+    n1 = int(min((t_last + after - session.start_time) * fs, len(session.audio)))
+    seg = np.asarray(session.audio[n0:n1], dtype=float)
+    t = (np.arange(n0, n1) / fs + session.start_time - t_first) * 1e3
+    channels = list(range(seg.shape[1])) if channels is None else list(channels)
+    scale = 1.2 * (np.max(np.abs(seg)) or 1.0)
+    for row, m in enumerate(channels):
+        ax.plot(t, seg[:, m] / scale + row, color="k", lw=0.6)
+    colors = ["tab:red", "tab:blue", "tab:orange", "tab:purple", "tab:green", "tab:brown"]
+    for i, a in enumerate(arrs):
+        x = (a.onset - t_first) * 1e3
+        col = colors[i % len(colors)]
+        ax.axvline(x, color=col, lw=1, ls="--")
+        ax.annotate(
+            f"{i + 1}: {np.degrees(a.azimuth):+.1f}°",
+            (x, len(channels) - 0.4),
+            color=col,
+            fontsize=7,
+            rotation=90,
+            va="top",
+            ha="right",
+        )
+    ax.set_yticks(range(len(channels)), [f"mic {m}" for m in channels])
+    ax.set_xlabel("time after the first arrival (ms)")
+    kind = analysis.published_nlos_test()
+    verdict = {True: "NLOS (first weaker)", False: "LOS (first strongest)", None: "one arrival"}[
+        kind
+    ]
+    ax.set_title(f"event at {t_first:.3f} s: {len(arrs)} arrivals, {verdict}")
+    return ax
+
+
+def plot_direction_map(analysis, ax=None):
+    """Short-time SRP-PHAT direction map of one event: direction against time, power in colour.
+
+    Parameters
+    ----------
+    analysis : nlosloc.audio.frontend.EventAnalysis
+    ax : matplotlib axes, optional
+
+    Returns
+    -------
+    matplotlib axes
+    """
+    ax = _axes(ax, figsize=(8, 4))
+    times, grid, srp, power = analysis.direction_map
+    # SRP-PHAT of each window relative to its own peak; windows within 6 dB of the noise
+    # are blanked
+    loud = power > 4.0 * analysis.noise_power
+    rel = srp / np.maximum(srp.max(axis=1, keepdims=True), 1e-30)
+    img = np.where(loud[:, None], rel**4, np.nan)
+    az = np.degrees(np.angle(np.exp(1j * grid)))
+    order = np.argsort(az)
+    t = (times - analysis.t) * 1e3
+    mesh = ax.pcolormesh(
+        t, az[order], img[:, order].T, shading="nearest", cmap="magma", vmin=0, vmax=1
+    )
+    for a in analysis.arrivals:
+        ax.plot((a.onset - analysis.t) * 1e3, np.degrees(a.azimuth), "o", mfc="none", mec="cyan")
+    ax.figure.colorbar(mesh, ax=ax, label="(SRP / window's peak)^4")
+    ax.set_xlabel("time after the first arrival (ms)")
+    ax.set_ylabel("azimuth, robot frame (deg)")
+    ax.set_title("direction map (SRP-PHAT, 1 ms windows)")
+    return ax
