@@ -57,6 +57,21 @@ def _parser() -> argparse.ArgumentParser:
     d.add_argument("--out", type=Path, default=Path("nlosloc-demo"), help="output folder")
     d.add_argument("--positions", default="1-9", help="positions to run, e.g. 1-9 or 2,5,9")
 
+    i = sub.add_parser(
+        "inspect",
+        help="show what the front end and the depth perception found in a session",
+        description="Find the sound events of a session, their arrivals, and the edges and "
+        "walls they came by; print a table and draw one figure per event (signals with the "
+        "arrivals marked, the direction map, and the plan view with the diffraction and "
+        "reflection points).",
+        epilog="example:\n  nlosloc simulate chamber:7 --out s7\n"
+        "  nlosloc inspect s7 --out s7/figures",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    i.add_argument("session", type=Path, help="session folder (nlosloc-session/1)")
+    i.add_argument("--out", type=Path, default=None, help="folder for the figures (default: none)")
+    i.add_argument("--json", type=Path, default=None, help="also write the findings as JSON")
+
     b = sub.add_parser(
         "bench",
         help="measure the simulator's speed and its scaling",
@@ -86,6 +101,8 @@ def main(argv=None) -> int:
             return _cmd_demo(args)
         if args.command == "bench":
             return _cmd_bench(args)
+        if args.command == "inspect":
+            return _cmd_inspect(args)
     except NlosError as e:
         print(f"nlosloc: error: {e}", file=sys.stderr)
         return 2
@@ -203,6 +220,94 @@ def _cmd_demo(args) -> int:
         )
     console.print(table)
     console.print(f"sessions and figures (scene.png in each) are in {args.out}/")
+    return 0
+
+
+def _cmd_inspect(args) -> int:
+    import json
+
+    import numpy as np
+    from rich.console import Console
+    from rich.progress import Progress
+    from rich.table import Table
+
+    from nlosloc.io import read_session
+    from nlosloc.observe import observe_session
+
+    session = read_session(args.session)
+    console = Console(width=max(Console().width, 120))
+    with Progress(console=console, transient=True) as bar:
+        task = bar.add_task("inspecting events", total=None)
+        obs = observe_session(session, progress=lambda d, t: bar.update(task, completed=d, total=t))
+    table = Table(title=f"{args.session}: {len(obs)} sound events")
+    for col in (
+        "t (s)",
+        "kind",
+        "arrivals (map deg)",
+        "diffraction point",
+        "reflection points",
+        "L_d (dB)",
+    ):
+        table.add_column(col)
+    rows = []
+    for o in obs:
+        az = ", ".join(f"{np.degrees(a.azimuth_map):.1f}" for a in o.analysis.arrivals)
+        dp = o.diffraction
+        dtxt = (
+            f"({dp.point[0]:.2f}, {dp.point[1]:.2f})"
+            if dp is not None and dp.matched
+            else (dp.reason if dp is not None else "-")
+        )
+        rtxt = "; ".join(
+            f"({r.point[0]:.2f}, {r.point[1]:.2f})" if r.matched else "none" for r in o.reflections
+        )
+        table.add_row(
+            f"{o.t:.4f}",
+            o.kind,
+            az,
+            dtxt,
+            rtxt or "-",
+            "-" if o.loss_db is None else f"{o.loss_db:.1f}",
+        )
+        rows.append(
+            {
+                "t": o.t,
+                "kind": o.kind,
+                "reasons": o.reasons,
+                "arrivals": [
+                    {
+                        "onset": a.onset,
+                        "azimuth_robot": a.azimuth,
+                        "azimuth_map": a.azimuth_map,
+                        "peak": a.peak,
+                        "snr_db": a.snr_db,
+                    }
+                    for a in o.analysis.arrivals
+                ],
+                "diffraction_point": None if dp is None or not dp.matched else dp.point.tolist(),
+                "reflection_points": [
+                    None if not r.matched else r.point.tolist() for r in o.reflections
+                ],
+                "loss_db": o.loss_db,
+                "loss_db_hz": o.loss_db_hz,
+                "spreading_max_db": o.spreading_max_db,
+            }
+        )
+    console.print(table)
+    if args.json:
+        args.json.write_text(json.dumps({"session": str(args.session), "events": rows}, indent=2))
+        console.print(f"wrote {args.json}")
+    if args.out:
+        from nlosloc.plot import save_inspection_figure
+
+        args.out.mkdir(parents=True, exist_ok=True)
+        truth = session.truth
+        for k, o in enumerate(obs):
+            tr = None
+            if truth is not None and len(truth):
+                tr = truth[int(np.argmin(np.abs(truth[:, 0] - o.t)))][1:3]
+            save_inspection_figure(session, o, args.out / f"event-{k:02d}.png", truth=tr)
+        console.print(f"wrote {len(obs)} figures to {args.out}/")
     return 0
 
 

@@ -118,28 +118,16 @@ class Session:
 
 
 def interpolate_pose(poses: np.ndarray, t, where: str = "poses") -> np.ndarray:
-    """Pose at time(s) ``t`` from rows ``t, x, y, yaw``; see :meth:`Session.pose_at`."""
-    tq = np.asarray(t, dtype=float)
-    scalar = tq.ndim == 0
-    tq = np.atleast_1d(tq)
-    t0, t1 = poses[0, 0], poses[-1, 0]
-    bad = ~np.isfinite(tq) | (tq < t0 - 1e-9) | (tq > t1 + 1e-9)
-    if np.any(bad):
-        raise SessionError(
-            f"{where}: time {tq[bad][0]:.6f} s is outside the pose span [{t0:.6f}, {t1:.6f}] s"
-        )
-    if len(poses) == 1:
-        out = np.repeat(poses[:1, 1:], len(tq), axis=0)
-    else:
-        i = np.clip(np.searchsorted(poses[:, 0], tq, side="right") - 1, 0, len(poses) - 2)
-        a, b = poses[i], poses[i + 1]
-        w = ((tq - a[:, 0]) / (b[:, 0] - a[:, 0]))[:, None]
-        xy = a[:, 1:3] + w * (b[:, 1:3] - a[:, 1:3])
-        # shortest arc: interpolate the wrapped difference
-        dyaw = np.mod(b[:, 3] - a[:, 3] + np.pi, 2 * np.pi) - np.pi
-        yaw = np.mod(a[:, 3] + w[:, 0] * dyaw + np.pi, 2 * np.pi) - np.pi
-        out = np.column_stack([xy, yaw])
-    return out[0] if scalar else out
+    """Pose at time(s) ``t`` from rows ``t, x, y, yaw``; see :meth:`Session.pose_at`.
+
+    Errors name ``where`` (the poses file).
+    """
+    from nlosloc.perception.scan import interpolate_pose as _interp
+
+    try:
+        return _interp(poses, t)
+    except ValueError as e:
+        raise SessionError(f"{where}: {e}") from None
 
 
 # ---------------------------------------------------------------------------

@@ -259,3 +259,87 @@ def plot_direction_map(analysis, ax=None):
     ax.set_ylabel("azimuth, robot frame (deg)")
     ax.set_title("direction map (SRP-PHAT, 1 ms windows)")
     return ax
+
+
+def plot_observation(obs, ax=None, truth=None, ray_length: float = 6.0):
+    """Plan view of one event as perceived (the paper's Fig. 4).
+
+    The latest scan's points, the walls and occluding edges known then, the
+    array, the arrival rays (first in red, later ones in blue), the
+    diffraction and reflection points and, with ``truth``, the target.
+
+    Parameters
+    ----------
+    obs : nlosloc.observe.EventObservation
+    ax : matplotlib axes, optional
+    truth : (2,) array, optional
+        True target position (only for display).
+    ray_length : float
+        Metres drawn along each arrival's direction.
+
+    Returns
+    -------
+    matplotlib axes
+    """
+    ax = _axes(ax, figsize=(7, 6))
+    if len(obs.scan_points):
+        ax.plot(obs.scan_points[:, 0], obs.scan_points[:, 1], ".", color="0.6", ms=2, label="scan")
+    for i, w in enumerate(obs.walls):
+        ax.plot(
+            [w.p0[0], w.p1[0]],
+            [w.p0[1], w.p1[1]],
+            color="k",
+            lw=2,
+            label="walls" if i == 0 else None,
+        )
+    if obs.edges:
+        e = np.array([x.point for x in obs.edges])
+        ax.plot(e[:, 0], e[:, 1], "k^", ms=7, mfc="none", label="occluding edges")
+    o = obs.origin
+    ax.plot(*o, "ko", ms=5)
+    for i, a in enumerate(obs.analysis.arrivals):
+        d = np.array([np.cos(a.azimuth_map), np.sin(a.azimuth_map)])
+        col = "tab:red" if i == 0 else "tab:blue"
+        ax.plot(
+            [o[0], o[0] + ray_length * d[0]],
+            [o[1], o[1] + ray_length * d[1]],
+            color=col,
+            lw=0.8,
+            ls="-" if i == 0 else "--",
+            label="first arrival" if i == 0 else ("later arrivals" if i == 1 else None),
+        )
+    if obs.diffraction is not None and obs.diffraction.matched:
+        ax.plot(*obs.diffraction.point, "s", color="tab:red", ms=8, label="diffraction point")
+    pts = [r.point for r in obs.reflections if r.matched]
+    if pts:
+        p = np.array(pts)
+        ax.plot(p[:, 0], p[:, 1], "D", color="tab:blue", ms=7, label="reflection points")
+    if len(obs.detections):
+        ax.plot(obs.detections[:, 0], obs.detections[:, 1], "g+", ms=10, label="detections")
+    if truth is not None:
+        ax.plot(*truth, "*", color="tab:green", ms=14, label="target (truth)")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    loss = "" if obs.loss_db is None else f", L_d = {obs.loss_db:.1f} dB"
+    ax.set_title(f"event at {obs.t:.3f} s: {obs.kind.upper()}{loss}")
+    ax.legend(loc="best", fontsize=7)
+    return ax
+
+
+def save_inspection_figure(session, obs, path, truth=None):
+    """Signals, direction map and plan view of one event side by side, to an image file."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(20, 6.5), gridspec_kw={"width_ratios": [1, 1.1, 1]})
+    plot_event_signals(session, obs.analysis, ax=axes[0])
+    plot_direction_map(obs.analysis, ax=axes[1])
+    axes[1].set_xlim(-2, None)
+    plot_observation(obs, ax=axes[2], truth=truth)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path

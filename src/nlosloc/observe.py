@@ -1,0 +1,254 @@
+"""What each sound event tells, in the map: arrivals tied to edges and walls, and LOS or NLOS.
+
+For every event found by the auditory front end this module brings in what
+the depth camera saw up to that moment (the map accumulated from every scan
+so far, and the latest scan's own walls and occluding edges), and
+
+* ties the first arrival to the occluding edge it points at (the diffraction
+  point) and every later arrival to the wall its ray meets (the reflection
+  point and the wall's orientation), saying so when nothing matches;
+* decides LOS or NLOS: the published test (the first arrival is weaker than
+  a later one, because diffraction loses more than a specular reflection)
+  combined with geometry (the first arrival points at an occluding edge) and
+  the camera (a detection in the first arrival's direction means LOS);
+* measures the diffraction loss (eq. 5) between the diffracted and the
+  strongest reflected arrival.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from nlosloc.audio.arrivals import Arrival
+from nlosloc.audio.frontend import EventAnalysis, FrontEndConfig, analyse_audio
+from nlosloc.geometry import wrap_angle
+from nlosloc.perception import (
+    Association,
+    OccupancyGrid,
+    associate_diffraction,
+    associate_reflection,
+    occluding_edges,
+    perceive,
+    robot_to_map,
+    scan_segments,
+)
+
+
+@dataclass(frozen=True)
+class ObserveConfig:
+    """Settings of the per-event observation.
+
+    Attributes
+    ----------
+    frontend : FrontEndConfig
+    range_noise : float
+        Depth noise assumed by the wall extraction, m.
+    edge_tolerance : float
+        Largest bearing difference between an arrival and its edge, rad.
+    detection_tolerance : float
+        A detection this close in bearing to the first arrival makes it LOS, rad.
+    detection_window : float
+        Camera frames this close in time to the event count, s.
+    resolution : float
+        Occupancy grid cell, m.
+    """
+
+    frontend: FrontEndConfig = field(default_factory=FrontEndConfig)
+    range_noise: float = 0.01
+    edge_tolerance: float = np.deg2rad(5.0)
+    detection_tolerance: float = np.deg2rad(5.0)
+    detection_window: float = 0.5
+    resolution: float = 0.05
+
+
+@dataclass
+class EventObservation:
+    """One sound event seen in the map.
+
+    Attributes
+    ----------
+    analysis : EventAnalysis
+        The front end's result (arrivals with robot- and map-frame directions).
+    origin : (2,) array
+        Array centre in the map frame at the first onset, metres.
+    kind : str
+        ``los`` or ``nlos``.
+    reasons : list of str
+        Why (each test's verdict).
+    diffraction : Association or None
+        The first arrival tied to an edge (NLOS events).
+    reflections : list of Association
+        Each later arrival tied to a wall, in arrival order.
+    walls : list
+        Walls known at the event (map and latest scan), map frame.
+    edges : list
+        Edges known at the event (latest scan's occluding edges, then the map's).
+    scan_points : (N, 2) array
+        The latest scan's points in the map frame.
+    loss_db_hz : float or None
+        Diffraction loss of eq. 5 between the first arrival and the strongest
+        later one, dB·Hz (no spreading correction).
+    loss_db : float or None
+        The same as a band average, dB.
+    spreading_max_db : float or None
+        The largest spherical-spreading difference the geometry allows,
+        20 log10((d + c dt) / d) with d the distance to the diffraction point
+        and dt the arrival-time difference (the target at the edge); the true
+        correction lies between 0 and this.
+    detections : (D, 2) array
+        Camera detections near the event, map frame.
+    """
+
+    analysis: EventAnalysis
+    origin: np.ndarray
+    kind: str
+    reasons: list[str]
+    diffraction: Association | None
+    reflections: list[Association]
+    walls: list
+    edges: list
+    scan_points: np.ndarray
+    loss_db_hz: float | None
+    loss_db: float | None
+    spreading_max_db: float | None
+    detections: np.ndarray
+
+    @property
+    def t(self) -> float:
+        """Session time of the first arrival, s."""
+        return self.analysis.t
+
+
+def array_centre(session, pose) -> np.ndarray:
+    """Map-frame position of the array centre for a robot pose ``[x, y, yaw]``."""
+    return robot_to_map(np.mean(session.array[:, :2], axis=0)[None, :], pose)[0]
+
+
+def observe_session(session, cfg: ObserveConfig | None = None, progress=None):
+    """Run the front end and tie every event to the perceived map.
+
+    Parameters
+    ----------
+    session : nlosloc.io.Session
+    cfg : ObserveConfig, optional
+    progress : callable, optional
+        ``progress(done, total)`` per event.
+
+    Returns
+    -------
+    list of EventObservation
+    """
+    cfg = cfg or ObserveConfig()
+    analyses = analyse_audio(session, cfg.frontend)
+    grid = OccupancyGrid(resolution=cfg.resolution)
+    scans = sorted(session.scans, key=lambda s: s.t)
+    t_lo, t_hi = session.poses[0, 0], session.poses[-1, 0]
+    scans = [s for s in scans if t_lo <= s.t <= t_hi]
+    nxt = 0
+    out = []
+    for k, an in enumerate(analyses):
+        # every scan up to the event goes into the map
+        while nxt < len(scans) and scans[nxt].t <= an.t:
+            grid.update(scans[nxt], session.pose_at(scans[nxt].t), session.max_range)
+            nxt += 1
+        latest = scans[nxt - 1] if nxt > 0 else (scans[0] if scans else None)
+        out.append(_observe_event(session, an, grid, latest, scans, cfg))
+        if progress:
+            progress(k + 1, len(analyses))
+    return out
+
+
+def _observe_event(session, an: EventAnalysis, grid, latest, scans, cfg: ObserveConfig):
+    origin = array_centre(session, an.pose)
+    walls, edges, pts = [], [], np.zeros((0, 2))
+    if latest is not None:
+        grid_map = perceive(grid, range_noise=cfg.range_noise)
+        map_walls, map_edges = grid_map.walls, grid_map.edges
+        pose_s = session.pose_at(latest.t)
+        sp, segs = scan_segments(latest, pose_s, range_noise=cfg.range_noise)
+        pts = sp.map
+        scan_edges = occluding_edges(
+            latest, pose_s, segs, max_range=session.max_range, range_noise=cfg.range_noise
+        )
+        walls = list(segs) + list(map_walls)
+        edges = list(scan_edges) + list(map_edges)
+    dets = _detections_near(session, scans, an.t, cfg.detection_window)
+
+    first = an.first
+    diffraction = None
+    reasons = []
+    if first is not None:
+        diffraction = associate_diffraction(
+            origin, first.azimuth_map, edges, tolerance=cfg.edge_tolerance
+        )
+    reflections = [associate_reflection(origin, a.azimuth_map, walls) for a in an.arrivals[1:]]
+
+    seen = _seen_in_direction(origin, first, dets, cfg.detection_tolerance)
+    published = an.published_nlos_test()
+    edge = diffraction is not None and diffraction.matched
+    reasons.append(
+        {
+            True: "first arrival weaker than a later one",
+            False: "first arrival strongest",
+            None: "a single arrival",
+        }[published]
+    )
+    reasons.append(
+        "first arrival points at an occluding edge"
+        if edge
+        else (diffraction.reason if diffraction is not None else "no arrival")
+    )
+    if seen:
+        reasons.append("the camera sees a target in the first arrival's direction")
+        kind = "los"
+    elif edge or published:
+        kind = "nlos"
+    else:
+        kind = "los"
+
+    loss = loss_mean = spread = None
+    later = an.strongest_later()
+    if kind == "nlos" and first is not None and later is not None:
+        from nlosloc.audio.spectra import diffraction_loss
+
+        loss = diffraction_loss(first, later)
+        loss_mean = diffraction_loss(first, later, mean=True)
+        if edge:
+            d = float(np.hypot(*(diffraction.point - origin)))
+            dt = later.onset - first.onset
+            spread = float(20 * np.log10((d + session.speed_of_sound * dt) / d))
+    return EventObservation(
+        analysis=an,
+        origin=origin,
+        kind=kind,
+        reasons=reasons,
+        diffraction=diffraction,
+        reflections=reflections,
+        walls=walls,
+        edges=edges,
+        scan_points=pts,
+        loss_db_hz=loss,
+        loss_db=loss_mean,
+        spreading_max_db=spread,
+        detections=dets,
+    )
+
+
+def _detections_near(session, scans, t: float, window: float) -> np.ndarray:
+    """Camera detections within ``window`` s of ``t``, in the map frame ``(D, 2)``."""
+    out = []
+    for s in scans:
+        if abs(s.t - t) <= window and s.detections is not None and len(s.detections):
+            out.append(robot_to_map(s.detections, session.pose_at(s.t)))
+    return np.vstack(out) if out else np.zeros((0, 2))
+
+
+def _seen_in_direction(origin, first: Arrival | None, dets: np.ndarray, tol: float) -> bool:
+    """Whether a detection lies within ``tol`` of the first arrival's bearing."""
+    if first is None or len(dets) == 0:
+        return False
+    v = dets - origin
+    bearing = np.arctan2(v[:, 1], v[:, 0])
+    return bool(np.any(np.abs(wrap_angle(bearing - first.azimuth_map)) <= tol))

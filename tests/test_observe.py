@@ -1,0 +1,108 @@
+"""Events tied to the perceived map: association, LOS/NLOS, diffraction loss, `inspect`."""
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+from nlosloc.cli import main
+from nlosloc.io import write_session
+from nlosloc.observe import observe_session
+from nlosloc.scene import load_scene
+from nlosloc.simulate import simulate
+
+EDGE = np.array([2.0, 0.5])
+
+
+@pytest.fixture(scope="module")
+def chamber_observations():
+    out = {}
+    for k in range(1, 10):
+        sim = simulate(load_scene(f"chamber:{k}"))
+        out[k] = (sim, observe_session(sim.session))
+    return out
+
+
+def test_los_nlos_decision_on_the_chamber(chamber_observations):
+    verdicts = [
+        (o.kind == ("los" if k == 1 else "nlos"))
+        for k, (_, obs) in chamber_observations.items()
+        for o in obs
+    ]
+    assert len(verdicts) == 27
+    assert np.mean(verdicts) >= 0.95
+
+
+def test_diffraction_point_is_the_edge(chamber_observations):
+    for k, (_, obs) in chamber_observations.items():
+        if k == 1:
+            continue
+        for o in obs:
+            assert o.diffraction.matched
+            assert np.hypot(*(o.diffraction.point - EDGE)) < 0.05
+
+
+def test_reflection_point_on_the_reflecting_wall(chamber_observations):
+    """The strongest later arrival is the reflection off y = 2.5: its point within 10 cm."""
+    for _, (sim, obs) in chamber_observations.items():
+        for o, rec in zip(obs, sim.events, strict=True):
+            truth = [p for p in rec.centre_paths if p.kind == "reflection" and len(p.faces) == 1]
+            later = o.analysis.strongest_later()
+            i = o.analysis.arrivals.index(later) - 1
+            r = o.reflections[i]
+            assert r.matched
+            assert r.point[1] == pytest.approx(2.5, abs=0.03)
+            assert np.hypot(*(r.point - truth[0].points[1])) < 0.10
+            # the wall's orientation: horizontal
+            assert min(r.wall_orientation, np.pi - r.wall_orientation) < np.deg2rad(2)
+
+
+def test_diffraction_loss_grows_into_the_shadow(chamber_observations):
+    """Mean L_d over mild NLOS positions (2-4) is below that over severe ones (7-9)."""
+    mean = {
+        k: np.mean([o.loss_db for o in obs])
+        for k, (_, obs) in chamber_observations.items()
+        if k > 1
+    }
+    assert np.mean([mean[k] for k in (2, 3, 4)]) < np.mean([mean[k] for k in (7, 8, 9)])
+
+
+def test_no_scans_means_no_invented_points():
+    sim = simulate(load_scene("chamber:5"))
+    session = dataclasses.replace(sim.session, scans=[])
+    obs = observe_session(session)
+    assert len(obs) == 3
+    for o in obs:
+        assert not o.diffraction.matched
+        assert o.diffraction.point is None
+        assert "no edges" in o.diffraction.reason
+        assert all(not r.matched and r.point is None for r in o.reflections)
+        # without geometry the published test alone decides
+        assert o.kind == "nlos"
+
+
+def test_los_scene_is_seen_by_the_camera():
+    obs = observe_session(simulate(load_scene("los")).session)
+    assert [o.kind for o in obs] == ["los"] * 3
+    assert all("camera sees" in " ".join(o.reasons) for o in obs)
+
+
+def test_inspect_command_writes_figures_and_json(tmp_path):
+    sim = simulate(load_scene("chamber:6"))
+    write_session(sim.session, tmp_path / "s")
+    argv = ["inspect", str(tmp_path / "s"), "--out", str(tmp_path / "fig")]
+    assert main([*argv, "--json", str(tmp_path / "r.json")]) == 0
+    figs = sorted((tmp_path / "fig").glob("event-*.png"))
+    assert len(figs) == 3
+    assert figs[0].read_bytes()[:4] == b"\x89PNG"
+    data = json.loads((tmp_path / "r.json").read_text())
+    assert [e["kind"] for e in data["events"]] == ["nlos"] * 3
+    assert np.hypot(*(np.array(data["events"][0]["diffraction_point"]) - EDGE)) < 0.05
+
+
+def test_inspect_bad_session_exits_2(tmp_path, capsys):
+    assert main(["inspect", str(tmp_path / "nothing")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1
+    assert "no such session folder" in err[0]
