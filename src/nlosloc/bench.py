@@ -291,3 +291,115 @@ def bench_frontend(positions=range(1, 10), snrs=(None, 20.0, 10.0), seeds=(0, 1)
                 }
             )
     return out
+
+
+def tables(part: str, res) -> list:
+    """Rich tables of a bench result (``part``: simulate, frontend or doa)."""
+    from rich.table import Table
+
+    def table(title, cols, rows):
+        t = Table(title=title)
+        for c in cols:
+            t.add_column(c, justify="right")
+        for r in rows:
+            t.add_row(*r)
+        return t
+
+    if part == "simulate":
+        b = res["baseline"]
+        head = table(
+            f"simulate {res['scene']}: {b['mics']} mics, {b['events']} clicks, "
+            f"{b['audio_seconds']:g} s at {b['sample_rate'] / 1000:g} kHz",
+            ("reflection order", "seconds", "paths per mic and click", "of which BTM"),
+            [
+                (
+                    str(b["reflection_order"]),
+                    f"{b['seconds']:.3f}",
+                    f"{b['paths']:.1f}",
+                    f"{b['diffraction_paths']:.1f}",
+                )
+            ],
+        )
+        cols = ("seconds", "paths per mic and click", "of which BTM")
+        return [
+            head,
+            table(
+                "time vs reflection order (8 mics)",
+                ("order", *cols),
+                [
+                    (
+                        str(r["reflection_order"]),
+                        f"{r['seconds']:.3f}",
+                        f"{r['paths']:.1f}",
+                        f"{r['diffraction_paths']:.1f}",
+                    )
+                    for r in res["by_order"]
+                ],
+            ),
+            table(
+                "time vs microphones (the scene's order)",
+                ("mics", *cols),
+                [
+                    (
+                        str(r["mics"]),
+                        f"{r['seconds']:.3f}",
+                        f"{r['paths']:.1f}",
+                        f"{r['diffraction_paths']:.1f}",
+                    )
+                    for r in res["by_mics"]
+                ],
+            ),
+        ]
+    if part == "frontend":
+        return [
+            table(
+                "front end on the chamber (first two arrivals)",
+                (
+                    "SNR",
+                    "arrival",
+                    "n",
+                    "missed",
+                    "az RMS (deg)",
+                    "az max",
+                    "CRB (deg)",
+                    "onset RMS (smp)",
+                    "onset max",
+                    "NLOS test",
+                    "ms/event",
+                ),
+                [
+                    (
+                        str(r["snr"]),
+                        str(r["arrival"]),
+                        str(r["n"]),
+                        str(r["missing"]),
+                        f"{r['azimuth_rms_deg']:.2f}",
+                        f"{r['azimuth_max_deg']:.2f}",
+                        f"{r['crb_deg']:.3f}",
+                        f"{r['onset_rms_samples']:.2f}",
+                        f"{r['onset_max_samples']:.2f}",
+                        f"{100 * r['nlos_test_accuracy']:.0f} %",
+                        f"{r['ms_per_event']:.0f}",
+                    )
+                    for r in res
+                ],
+            )
+        ]
+    return [
+        table(
+            "direction finders on the same arrival windows",
+            ("method", "window (ms)", "SNR", "n", "RMS (deg)", "max (deg)", "ms per call"),
+            [
+                (
+                    r["method"],
+                    f"{r['window_ms']:.0f}",
+                    str(r["snr"]),
+                    str(r["n"]),
+                    f"{r['rms_deg']:.2f}",
+                    f"{r['max_deg']:.2f}",
+                    f"{r['median_ms']:.2f}",
+                )
+                for r in sorted(res, key=lambda r: (str(r["snr"]), r["window_ms"], r["method"]))
+            ],
+        )
+    ]

@@ -74,9 +74,18 @@ def _parser() -> argparse.ArgumentParser:
 
     b = sub.add_parser(
         "bench",
-        help="measure the simulator's speed and its scaling",
-        description="Time the simulation of the built-in chamber session (8 mics, 3 clicks, "
-        "2 s at 48 kHz) and how it grows with the reflection order and the number of microphones.",
+        help="measure speed and accuracy (simulator, front end, direction finders)",
+        description="simulate: time the built-in chamber session (8 mics, 3 clicks, 2 s at "
+        "48 kHz) and how it grows with the reflection order and the number of microphones. "
+        "frontend: direction and onset errors of the first two arrivals on the chamber at the "
+        "scene's SNR, 20 dB and 10 dB, beside the Cramér-Rao bound. doa: our SRP-PHAT against "
+        "pyroomacoustics' SRP and NormMUSIC on the same arrival windows.",
+        epilog="example: nlosloc bench --only frontend,doa --json bench.json",
+    )
+    b.add_argument(
+        "--only",
+        default="simulate",
+        help="comma-separated: simulate, frontend, doa (default: simulate)",
     )
     b.add_argument("--repeat", type=int, default=3, help="runs per configuration (best kept)")
     b.add_argument("--scene", default="chamber", help="scene to time (default: chamber)")
@@ -316,45 +325,34 @@ def _cmd_bench(args) -> int:
 
     from rich.console import Console
     from rich.progress import Progress
-    from rich.table import Table
 
-    from nlosloc.bench import bench_simulate
+    from nlosloc import bench
 
     if args.repeat < 1:
         raise NlosError(f"--repeat: expected a positive integer, got {args.repeat}")
-    console = Console(width=max(Console().width, 100))
-    with Progress(console=console, transient=True) as bar:
-        task = bar.add_task("timing the simulator", total=None)
-        res = bench_simulate(
-            args.scene,
-            repeat=args.repeat,
-            progress=lambda d, t: bar.update(task, completed=d, total=t),
-        )
-    b = res["baseline"]
-    console.print(
-        f"simulate {res['scene']} ({b['mics']} mics, {b['events']} clicks, "
-        f"{b['audio_seconds']:g} s "
-        f"at {b['sample_rate'] / 1000:g} kHz, reflection order {b['reflection_order']}): "
-        f"[bold]{b['seconds']:.3f} s[/bold]"
-        + (" (target < 1 s)" if args.scene == "chamber" else "")
-    )
-    t1 = Table(title="time vs reflection order (8 mics)")
-    t2 = Table(title="time vs microphones (the scene's order)")
-    for t, first in ((t1, "order"), (t2, "mics")):
-        for col in (first, "seconds", "paths per mic and click", "of which BTM"):
-            t.add_column(col, justify="right")
-    for t, key, rows in ((t1, "reflection_order", res["by_order"]), (t2, "mics", res["by_mics"])):
-        for r in rows:
-            t.add_row(
-                str(r[key]),
-                f"{r['seconds']:.3f}",
-                f"{r['paths']:.1f}",
-                f"{r['diffraction_paths']:.1f}",
-            )
-    console.print(t1)
-    console.print(t2)
+    parts = [p.strip() for p in args.only.split(",") if p.strip()]
+    unknown = set(parts) - {"simulate", "frontend", "doa"}
+    if not parts or unknown:
+        raise NlosError(f"--only: expected simulate, frontend or doa, got {args.only!r}")
+    console = Console(width=max(Console().width, 110))
+    results = {}
+    for part in parts:
+        with Progress(console=console, transient=True) as bar:
+            task = bar.add_task(f"bench {part}", total=None)
+
+            def tick(d, t, task=task, bar=bar):
+                bar.update(task, completed=d, total=t)
+
+            if part == "simulate":
+                results[part] = bench.bench_simulate(args.scene, repeat=args.repeat, progress=tick)
+            elif part == "frontend":
+                results[part] = bench.bench_frontend(progress=tick)
+            else:
+                results[part] = bench.bench_doa(progress=tick)
+        for table in bench.tables(part, results[part]):
+            console.print(table)
     if args.json:
-        args.json.write_text(json.dumps(res, indent=2))
+        args.json.write_text(json.dumps(results, indent=2, default=str))
         console.print(f"wrote {args.json}")
     return 0
 
