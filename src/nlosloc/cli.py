@@ -50,12 +50,56 @@ def _parser() -> argparse.ArgumentParser:
 
     d = sub.add_parser(
         "demo",
-        help="the main job: simulate the built-in chamber experiment and draw it",
-        description="Simulate the chamber experiment (all nine target positions), write each "
-        "session and a picture of it, and print a summary table.",
+        help="the main job: the chamber experiment, simulated and localized",
+        description="Simulate the chamber experiment at all nine target positions, localize "
+        "each with the physics and the published method, print the error after each click and "
+        "write the sessions and figures.",
     )
     d.add_argument("--out", type=Path, default=Path("nlosloc-demo"), help="output folder")
     d.add_argument("--positions", default="1-9", help="positions to run, e.g. 1-9 or 2,5,9")
+
+    lo = sub.add_parser(
+        "localize",
+        help="localize the target through a session (nlosloc-result/1)",
+        description="Run the front end, the depth perception, the likelihoods and the grid "
+        "Bayesian filter over a session and write one estimate per sound event.",
+        epilog="example:\n  nlosloc simulate chamber:7 --out s7\n"
+        "  nlosloc localize s7 --out s7/result.json --plot s7/figures",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    lo.add_argument("session", type=Path, help="session folder (nlosloc-session/1)")
+    lo.add_argument("--out", type=Path, required=True, help="result JSON to write")
+    lo.add_argument("--method", choices=("physics", "paper"), default="physics")
+    lo.add_argument("--belief", type=Path, default=None, help="save the belief grids (.npz)")
+    lo.add_argument("--plot", type=Path, default=None, help="folder for the figures")
+    lo.add_argument(
+        "--calibration",
+        type=Path,
+        default=None,
+        help="loss-to-angle calibration for --method paper (default: built in)",
+    )
+    lo.add_argument("--speed", type=float, default=0.05, help="target speed, m/s (motion model)")
+    lo.add_argument("--resolution", type=float, default=0.05, help="grid cell, m")
+
+    ca = sub.add_parser(
+        "calibrate",
+        help="fit the diffraction-loss to NLOS-angle polynomial from the BTM model",
+        description="Compute the band-averaged diffraction loss that BTM predicts over NLOS "
+        "angles for a wedge and distances, fit angle = poly(loss) and save it (the paper's "
+        "theta_d = f(L_d), eq. 6, for --method paper).",
+    )
+    ca.add_argument("--out", type=Path, required=True, help="calibration JSON to write")
+    ca.add_argument("--wedge-angle-deg", type=float, default=360.0)
+    ca.add_argument("--r-receiver", type=float, default=2.0, help="array to edge, m")
+    ca.add_argument("--r-source", type=float, default=1.5, help="edge to target, m")
+    ca.add_argument("--band", type=float, nargs=2, default=(500.0, 8000.0), metavar=("LO", "HI"))
+    ca.add_argument("--degree", type=int, default=5)
+    ca.add_argument(
+        "--receiver-angle-deg",
+        type=float,
+        default=45.0,
+        help="the array's angle from the wall face on its side, degrees",
+    )
 
     i = sub.add_parser(
         "inspect",
@@ -112,6 +156,10 @@ def main(argv=None) -> int:
             return _cmd_bench(args)
         if args.command == "inspect":
             return _cmd_inspect(args)
+        if args.command == "localize":
+            return _cmd_localize(args)
+        if args.command == "calibrate":
+            return _cmd_calibrate(args)
     except NlosError as e:
         print(f"nlosloc: error: {e}", file=sys.stderr)
         return 2
@@ -182,53 +230,121 @@ def _cmd_demo(args) -> int:
     from rich.progress import track
     from rich.table import Table
 
-    from nlosloc.propagation.btm import btm_transfer_function
+    from nlosloc.localize import LocalizeConfig, localize
+    from nlosloc.plot import save_localization_figures
     from nlosloc.world import nlos_angle
 
     positions = _parse_positions(args.positions)
     console = Console(width=max(Console().width, 120))
-    table = Table(
-        title="nlosloc demo: the chamber experiment (simulated, paths to the array centre)"
-    )
-    for col in (
-        "pos",
-        "NLOS angle",
-        "first arrival",
-        "at (ms)",
-        "1st reflection (ms)",
-        "edge loss 1 / 4 kHz (dB)",
-        "session",
-    ):
+    table = Table(title="nlosloc demo: the chamber experiment (simulated), error after each click")
+    for col in ("pos", "NLOS angle", "decisions", "physics (m)", "paper (m)", "figures"):
         table.add_column(col, justify="right")
-    for k in track(positions, description="simulating chamber positions", console=console):
+    finals = {"physics": [], "paper": []}
+    for k in track(positions, description="simulating and localizing", console=console):
         out = args.out / f"chamber-{k}"
         sim = _simulate_to(f"chamber:{k}", out, plot=True, quiet=True)
-        c = sim.scene.speed_of_sound
         world = sim.scene.world()
-        # the occluding wall's free end is the diffraction edge of the experiment
-        main = int(np.argmin([np.hypot(*(e.apex - np.array([2.0, 0.5]))) for e in world.edges]))
+        main_edge = min(world.edges, key=lambda e: np.hypot(*(e.apex - np.array([2.0, 0.5]))))
         rec = sim.events[0]
-        ang = np.degrees(nlos_angle(world.edges[main], rec.pose[:2], rec.source[:2]))
-        first = min(rec.centre_paths, key=lambda p: p.length)
-        refl = [p for p in rec.centre_paths if p.kind == "reflection" and len(p.faces) == 1]
-        diff = [p for p in rec.centre_paths if p.kind == "diffraction" and p.edge == main]
-        loss = "-"
-        if diff:
-            # diffracted level relative to free field over the same path length
-            h = btm_transfer_function(diff[0].wedge, [1000.0, 4000.0], c)
-            lv = -20 * np.log10(np.abs(h) * diff[0].length)
-            loss = f"{lv[0]:.1f} / {lv[1]:.1f}"
+        ang = np.degrees(nlos_angle(main_edge, rec.pose[:2], rec.source[:2]))
+        truth = sim.session.truth
+        errs = {}
+        kinds = ""
+        for method in ("physics", "paper"):
+            res = localize(sim.session, LocalizeConfig(method=method), keep_beliefs=True)
+            e = [np.hypot(r.x - truth[i, 1], r.y - truth[i, 2]) for i, r in enumerate(res.events)]
+            errs[method] = e
+            finals[method].append(e[-1] if e else np.nan)
+            kinds = " ".join(r.kind for r in res.events)
+            save_localization_figures(res, out / f"figures-{method}", truth=truth)
         table.add_row(
             str(k),
             f"{ang:+.0f} deg",
-            first.kind,
-            f"{first.delay(c) * 1e3:.2f}",
-            f"{min(p.delay(c) for p in refl) * 1e3:.2f}" if refl else "-",
-            loss,
-            out.name,
+            kinds,
+            " / ".join(f"{x:.2f}" for x in errs["physics"]),
+            " / ".join(f"{x:.2f}" for x in errs["paper"]),
+            f"{out.name}/figures-*",
         )
     console.print(table)
-    console.print(f"sessions and figures (scene.png in each) are in {args.out}/")
+    nlos = [i for i, k in enumerate(positions) if k > 1]
+    for m in ("physics", "paper"):
+        f = np.array(finals[m])
+        if nlos:
+            console.print(
+                f"{m}: median error after the last click over the NLOS positions "
+                f"{np.nanmedian(f[nlos]):.2f} m"
+            )
+    console.print(f"sessions and figures are in {args.out}/")
+    return 0
+
+
+def _cmd_localize(args) -> int:
+    import numpy as np
+    from rich.console import Console
+    from rich.progress import Progress
+
+    from nlosloc.io import read_session
+    from nlosloc.localize import LocalizeConfig, localize
+
+    session = read_session(args.session)
+    if args.resolution <= 0 or args.speed < 0:
+        raise NlosError("--resolution must be > 0 and --speed >= 0")
+    calib = None
+    if args.calibration is not None:
+        from nlosloc.likelihood.calibration import Calibration
+
+        calib = Calibration.from_json(args.calibration)
+    cfg = LocalizeConfig(method=args.method, speed=args.speed, resolution=args.resolution)
+    console = Console(stderr=True)
+    keep = args.plot is not None or args.belief is not None
+    with Progress(console=console, transient=True) as bar:
+        task = bar.add_task("localizing", total=None)
+        res = localize(
+            session,
+            cfg,
+            calibration=calib,
+            keep_beliefs=keep,
+            progress=lambda d, t: bar.update(task, completed=d, total=t),
+        )
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    res.write(args.out)
+    print(f"wrote {args.out} ({len(res.events)} events, method {args.method})")
+    if args.belief is not None:
+        np.savez_compressed(
+            args.belief,
+            xs=res.grid.xs,
+            ys=res.grid.ys,
+            final=res.final_belief,
+            t=np.array([e.t for e in res.events]),
+            posteriors=np.stack([e.posterior for e in res.events]) if res.events else np.zeros(0),
+        )
+        print(f"wrote {args.belief}")
+    if args.plot is not None:
+        from nlosloc.plot import save_localization_figures
+
+        paths = save_localization_figures(res, args.plot, truth=session.truth)
+        print(f"wrote {len(paths)} figures to {args.plot}/")
+    return 0
+
+
+def _cmd_calibrate(args) -> int:
+    import numpy as np
+
+    from nlosloc.likelihood.calibration import calibrate
+
+    if args.r_receiver <= 0 or args.r_source <= 0 or not 180.0 < args.wedge_angle_deg <= 360.0:
+        raise NlosError("--r-receiver and --r-source must be > 0, --wedge-angle-deg in (180, 360]")
+    if not 0 < args.band[0] < args.band[1]:
+        raise NlosError(f"--band: expected 0 < LO < HI, got {args.band[0]:g} {args.band[1]:g}")
+    cal = calibrate(
+        wedge_angle=np.deg2rad(args.wedge_angle_deg),
+        r_receiver=args.r_receiver,
+        r_source=args.r_source,
+        band=tuple(args.band),
+        degree=args.degree,
+    )
+    cal.to_json(args.out)
+    print(f"wrote {args.out}")
     return 0
 
 

@@ -252,3 +252,31 @@ def _seen_in_direction(origin, first: Arrival | None, dets: np.ndarray, tol: flo
     v = dets - origin
     bearing = np.arctan2(v[:, 1], v[:, 0])
     return bool(np.any(np.abs(wrap_angle(bearing - first.azimuth_map)) <= tol))
+
+
+def edge_geometry(obs: EventObservation):
+    """The diffraction edge of an observation as the physics likelihood needs it, or None.
+
+    The direction into the solid comes from the wall the edge ends (a scan's
+    occluding edge) or from the map (a map edge); a map corner is a 3 pi / 2
+    wedge, a wall's free end is taken as a thin screen.
+    """
+    from nlosloc.likelihood.paper import shadow_side
+    from nlosloc.likelihood.physics import EdgeGeometry
+
+    d = obs.diffraction
+    if d is None or not d.matched:
+        return None
+    edge = obs.edges[d.index]
+    point = np.asarray(edge.point, dtype=float)
+    if hasattr(edge, "solid_direction"):
+        u = np.asarray(edge.solid_direction, dtype=float)
+        wedge = 1.5 * np.pi if getattr(edge, "is_corner", False) else 2 * np.pi
+    else:
+        seg = obs.walls[edge.segment] if edge.segment is not None else None
+        if seg is None:
+            return None
+        far = seg.p1 if np.hypot(*(seg.p0 - point)) < np.hypot(*(seg.p1 - point)) else seg.p0
+        u = (far - point) / max(np.hypot(*(far - point)), 1e-9)
+        wedge = 2 * np.pi
+    return EdgeGeometry(point, shadow_side(edge, obs.origin), u / np.hypot(*u), wedge)

@@ -343,3 +343,138 @@ def save_inspection_figure(session, obs, path, truth=None):
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return path
+
+
+def _extent(grid):
+    r = grid.resolution
+    return (grid.xs[0] - r / 2, grid.xs[-1] + r / 2, grid.ys[0] - r / 2, grid.ys[-1] + r / 2)
+
+
+def plot_grid_field(
+    field, grid, ax=None, title="", log=False, truth=None, estimate=None, walls=None, cmap="viridis"
+):
+    """A field over the grid (a belief or a likelihood), with walls, truth and estimate.
+
+    Parameters
+    ----------
+    field : (ny, nx) array
+        Values (or log values with ``log=True``, shown relative to their maximum).
+    grid : nlosloc.filter.Grid
+    ax : matplotlib axes, optional
+    title : str
+    log : bool
+    truth, estimate : (2,) arrays, optional
+    walls : list of Segment, optional
+
+    Returns
+    -------
+    matplotlib axes
+    """
+    ax = _axes(ax, figsize=(6, 5))
+    img = np.exp(field - np.max(field)) if log else field / max(float(np.max(field)), 1e-300)
+    ax.imshow(
+        img,
+        origin="lower",
+        extent=_extent(grid),
+        cmap=cmap,
+        vmin=0,
+        vmax=1,
+        interpolation="nearest",
+    )
+    for w in walls or []:
+        ax.plot([w.p0[0], w.p1[0]], [w.p0[1], w.p1[1]], color="w", lw=1.5)
+    if truth is not None:
+        ax.plot(*truth, "o", mfc="none", mec="tab:cyan", ms=10, mew=2, label="truth")
+    if estimate is not None:
+        ax.plot(*estimate, "o", mfc="none", mec="tab:red", ms=10, mew=2, label="estimate")
+    if truth is not None or estimate is not None:
+        ax.legend(loc="upper right", fontsize=7)
+    ax.set_title(title)
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    return ax
+
+
+def save_localization_figures(result, folder, truth=None):
+    """The paper's figures for every event of a localization, into ``folder``.
+
+    ``likelihood-NN.png``: the event's auditory likelihood (Fig. 7, joint);
+    ``update-NN.png``: the belief before and after the event (Fig. 2);
+    ``final.png``: the final belief with the estimate and the truth (Fig. 11).
+    Returns the paths written.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from pathlib import Path
+
+    import matplotlib.pyplot as plt
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    grid = result.grid
+    paths = []
+    for k, ev in enumerate(result.events):
+        tr = None
+        if truth is not None and len(truth):
+            tr = truth[int(np.argmin(np.abs(truth[:, 0] - ev.t)))][1:3]
+        walls = ev.observation.walls if ev.observation is not None else None
+        if ev.log_likelihood is not None:
+            fig, ax = plt.subplots(figsize=(6, 5))
+            plot_grid_field(
+                ev.log_likelihood,
+                grid,
+                ax=ax,
+                log=True,
+                truth=tr,
+                walls=walls,
+                title=f"event {k} ({ev.kind}): auditory likelihood",
+                cmap="magma",
+            )
+            p = folder / f"likelihood-{k:02d}.png"
+            fig.tight_layout()
+            fig.savefig(p, dpi=90)
+            plt.close(fig)
+            paths.append(p)
+        if ev.prior is not None and ev.posterior is not None:
+            fig, (a, b) = plt.subplots(1, 2, figsize=(11, 5))
+            plot_grid_field(
+                ev.prior, grid, ax=a, truth=tr, walls=walls, title=f"event {k}: belief before"
+            )
+            plot_grid_field(
+                ev.posterior,
+                grid,
+                ax=b,
+                truth=tr,
+                estimate=(ev.x, ev.y),
+                walls=walls,
+                title=f"after (error {_err(ev, tr)})",
+            )
+            p = folder / f"update-{k:02d}.png"
+            fig.tight_layout()
+            fig.savefig(p, dpi=90)
+            plt.close(fig)
+            paths.append(p)
+    if result.events:
+        ev = result.events[-1]
+        tr = None if truth is None or not len(truth) else truth[-1][1:3]
+        fig, ax = plt.subplots(figsize=(6, 5))
+        plot_grid_field(
+            result.final_belief,
+            grid,
+            ax=ax,
+            truth=tr,
+            estimate=(ev.x, ev.y),
+            walls=ev.observation.walls if ev.observation else None,
+            title=f"final belief ({result.config.method}), error {_err(ev, tr)}",
+        )
+        p = folder / "final.png"
+        fig.tight_layout()
+        fig.savefig(p, dpi=90)
+        plt.close(fig)
+        paths.append(p)
+    return paths
+
+
+def _err(ev, tr):
+    return "-" if tr is None else f"{np.hypot(ev.x - tr[0], ev.y - tr[1]):.2f} m"

@@ -1,0 +1,901 @@
+"""The map from diffraction loss to NLOS angle, θ̂_d = f(L_d) (the paper's eqs. 5–6).
+
+The paper reads the NLOS angle off the diffraction loss with a polynomial fitted to
+Medwin's measured diffraction by wedges. We fit the same polynomial to the loss that
+our BTM model (:mod:`nlosloc.propagation.btm`) predicts for the geometry at hand,
+which is the same physics and agrees with the UTD table of the physics notes to
+0.05 dB.
+
+Geometry
+--------
+A wedge of open angle θ_W (thin screen 2π, right-angled corner 3π/2), its edge
+along z; plan angles θ are measured from the reference face ``face0`` through the
+open region, as in :class:`nlosloc.propagation.btm.WedgeGeometry` and
+:class:`nlosloc.world.Edge`. The receiver (the robot's array) is on the lit side at
+distance r_R from the edge and at the angle θ_R = ψ from ``face0`` (ψ, the
+``receiver_angle``, is the angle between the receiver's line of sight to the edge
+and the face on its side). The shadow boundary is the continuation of the ray
+receiver -> edge, at θ = ψ + π. A source at NLOS angle α into the shadow
+(:func:`nlosloc.world.nlos_angle`, positive into the shadow) is at
+
+    θ_S = θ_R + π + α,    0 <= α <= θ_W - π - ψ,
+
+at distance r_S from the edge, in the same horizontal plane (dz = 0). The mirror
+image θ_R = θ_W - ψ, θ_S = θ_R - π - α gives the same loss. BTM is reciprocal, so
+the loss is also unchanged when the roles (θ, r) of source and receiver are
+swapped.
+
+Loss
+----
+The front end measures the band average of M_r + 20 log10(L_r / L_d) - M_d
+(:func:`nlosloc.audio.spectra.diffraction_loss` with ``mean=True``): the
+diffracted level below a lossless path of the same length. The model's
+counterpart is
+
+    loss(f) = -20 log10(|H_btm(f)| (r_S + r_R))          (H in 1/m; free field 1/R)
+    L = integral_band loss(f) df / (f_hi - f_lo)         (eq. 5, band-averaged)
+
+on ``n_freq`` linearly spaced frequencies with trapezoid weights, as the front end
+averages over linear FFT bins.
+
+Default calibration
+-------------------
+``default_calibration.json`` beside this module is what the localizer uses when no
+file is given: a thin screen (θ_W = 2π), r_R = 2 m, r_S = 1.5 m, ψ = 45°, band
+500–8000 Hz, c = 343 m/s, α = 1°..89° in 1° steps, degree 5. It was made by::
+
+    python -c "import nlosloc.likelihood.calibration as m; m.calibrate().to_json(m.default_path())"
+
+and ``tests/test_calibration.py`` checks that regenerating it gives the same
+coefficients within 1e-9.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from numpy.polynomial import polynomial as npoly
+
+from nlosloc import __version__
+from nlosloc.errors import NlosError
+from nlosloc.propagation.btm import WedgeGeometry, btm_bin_integrals
+from nlosloc.world import Edge
+
+__all__ = [
+    "CALIBRATION_FORMAT",
+    "Calibration",
+    "CalibrationError",
+    "CalibrationSetup",
+    "calibrate",
+    "calibrate_cli",
+    "calibration_points",
+    "default_calibration",
+    "default_path",
+    "fit_calibration",
+    "load_calibration",
+    "predicted_loss",
+]
+
+CALIBRATION_FORMAT = "nlosloc-calibration/1"
+"""Format stamp written to, and required in, every calibration file."""
+
+
+class CalibrationError(NlosError, ValueError):
+    """A calibration file, or the settings of a calibration, is invalid."""
+
+
+def _finite_number(value, name: str, positive: bool = False) -> float:
+    """``value`` as a finite float (``> 0`` when ``positive``), else CalibrationError."""
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+        raise CalibrationError(f"{name}: expected a number, got {value!r}")
+    x = float(value)
+    if not math.isfinite(x) or (positive and x <= 0.0):
+        raise CalibrationError(
+            f"{name}: expected a finite{' positive' if positive else ''} number, got {value!r}"
+        )
+    return x
+
+
+def _float_tuple(values, name: str) -> tuple[float, ...]:
+    """``values`` as a tuple of finite floats, else CalibrationError."""
+    if isinstance(values, str | bytes) or not isinstance(values, Iterable):
+        raise CalibrationError(f"{name}: expected a list of numbers, got {values!r}")
+    out = []
+    for i, v in enumerate(values):
+        if isinstance(v, bool) or not isinstance(v, int | float | np.integer | np.floating):
+            raise CalibrationError(f"{name}[{i}]: expected a number, got {v!r}")
+        if not math.isfinite(float(v)):
+            raise CalibrationError(f"{name}[{i}]: expected a finite number, got {v!r}")
+        out.append(float(v))
+    return tuple(out)
+
+
+def _check_geometry(wedge_angle, r_receiver, r_source, receiver_angle) -> None:
+    """Validate a calibration geometry (see :class:`CalibrationSetup`), else CalibrationError."""
+    w = _finite_number(wedge_angle, "wedge_angle")
+    if not (np.pi < w <= 2.0 * np.pi + 1e-12):
+        raise CalibrationError(
+            f"wedge_angle: expected a convex edge's open angle in (180, 360] deg, "
+            f"got {np.rad2deg(w):.3f} deg"
+        )
+    _finite_number(r_receiver, "r_receiver", positive=True)
+    _finite_number(r_source, "r_source", positive=True)
+    psi = _finite_number(receiver_angle, "receiver_angle")
+    if not (0.0 <= psi < w - np.pi):
+        raise CalibrationError(
+            f"receiver_angle: expected [0, {np.rad2deg(w - np.pi):.3f}) deg for a "
+            f"{np.rad2deg(w):.1f} deg wedge (else no shadow is left), "
+            f"got {np.rad2deg(psi):.3f} deg"
+        )
+
+
+def _layout(wedge_angle, r_receiver, r_source, receiver_angle, nlos_angle) -> WedgeGeometry:
+    """BTM geometry with θ_R = ψ and θ_S = ψ + π + α, α checked against θ_W - π - ψ."""
+    a = _finite_number(nlos_angle, "nlos_angle")
+    max_a = wedge_angle - np.pi - receiver_angle
+    if not (0.0 <= a <= max_a + 1e-12):
+        raise CalibrationError(
+            f"nlos_angle: expected [0, {np.rad2deg(max_a):.3f}] deg for this geometry "
+            f"(wedge {np.rad2deg(wedge_angle):.1f} deg, receiver "
+            f"{np.rad2deg(receiver_angle):.3f} deg from its face), got {np.rad2deg(a):.3f} deg"
+        )
+    # θ_S = θ_R + π + α, θ_R = ψ   (module docstring)
+    theta_s = min(receiver_angle + np.pi + a, wedge_angle)
+    return WedgeGeometry(
+        r_s=float(r_source),
+        theta_s=float(theta_s),
+        r_r=float(r_receiver),
+        theta_r=float(receiver_angle),
+        dz=0.0,
+        wedge_angle=float(wedge_angle),
+    )
+
+
+@dataclass(frozen=True)
+class CalibrationSetup:
+    """Geometry, band and model settings one calibration curve is computed for.
+
+    Attributes
+    ----------
+    wedge_angle : float
+        Open wedge angle θ_W, radians, in ``(pi, 2 pi]`` (thin screen 2π,
+        right-angled corner 3π/2).
+    r_receiver, r_source : float
+        Plan distances of the receiver and the source from the edge, metres (> 0).
+    receiver_angle : float
+        ψ = θ_R, the receiver's angle from the face on its side, radians, in
+        ``[0, wedge_angle - pi)``.
+    band : tuple of float
+        ``(f_lo, f_hi)``, Hz, ``0 < f_lo < f_hi``.
+    c : float
+        Speed of sound, m/s.
+    n_freq : int
+        Number of linearly spaced frequencies in the band (>= 2).
+    duration : float
+        Length of the BTM impulse response transformed, seconds (the tail beyond
+        it is dropped; the front end's 2 ms spectrum window changes the default
+        calibration's loss by < 0.01 dB).
+    """
+
+    wedge_angle: float
+    r_receiver: float
+    r_source: float
+    receiver_angle: float
+    band: tuple[float, float]
+    c: float
+    n_freq: int = 32
+    duration: float = 0.05
+
+    def __post_init__(self):
+        _check_geometry(self.wedge_angle, self.r_receiver, self.r_source, self.receiver_angle)
+        band = _float_tuple(self.band, "band")
+        if len(band) != 2 or not (0.0 < band[0] < band[1]):
+            raise CalibrationError(
+                f"band: expected (f_lo, f_hi) with 0 < f_lo < f_hi Hz, got {self.band!r}"
+            )
+        object.__setattr__(self, "band", band)
+        _finite_number(self.c, "c", positive=True)
+        if isinstance(self.n_freq, bool) or not isinstance(self.n_freq, int | np.integer):
+            raise CalibrationError(f"n_freq: expected an integer >= 2, got {self.n_freq!r}")
+        if self.n_freq < 2:
+            raise CalibrationError(f"n_freq: expected an integer >= 2, got {self.n_freq!r}")
+        _finite_number(self.duration, "duration", positive=True)
+
+    @property
+    def max_nlos_angle(self) -> float:
+        """Largest NLOS angle the geometry allows, θ_W - π - ψ, radians (source on a face)."""
+        return float(self.wedge_angle - np.pi - self.receiver_angle)
+
+    def freqs(self) -> np.ndarray:
+        """The ``(n_freq,)`` linearly spaced frequencies of the band, Hz."""
+        return np.linspace(self.band[0], self.band[1], int(self.n_freq))
+
+    def wedge(self, nlos_angle: float) -> WedgeGeometry:
+        """BTM geometry of a source at ``nlos_angle`` (radians) into the receiver's shadow.
+
+        θ_R = ψ, θ_S = ψ + π + α (see the module docstring); raises
+        CalibrationError when α is outside ``[0, max_nlos_angle]``.
+        """
+        return _layout(
+            self.wedge_angle, self.r_receiver, self.r_source, self.receiver_angle, nlos_angle
+        )
+
+    def to_dict(self) -> dict:
+        """JSON-ready settings, keys with their units."""
+        return {
+            "wedge_angle_rad": float(self.wedge_angle),
+            "r_receiver_m": float(self.r_receiver),
+            "r_source_m": float(self.r_source),
+            "receiver_angle_rad": float(self.receiver_angle),
+            "band_hz": [float(self.band[0]), float(self.band[1])],
+            "c_m_s": float(self.c),
+            "n_freq": int(self.n_freq),
+            "duration_s": float(self.duration),
+        }
+
+
+def calibration_points(
+    edge: Edge, nlos_angle: float, *, r_receiver: float, r_source: float, receiver_angle: float
+):
+    """Plan positions of the calibration's receiver and source about a world edge.
+
+    Receiver at θ_R = ψ from ``edge.face0``, source at θ_S = ψ + π + α, both
+    measured in the edge's open-region sense (``edge.orientation``), so that
+    ``nlosloc.world.nlos_angle(edge, receiver, source) == nlos_angle``.
+
+    Parameters
+    ----------
+    edge : nlosloc.world.Edge
+        The diffracting edge.
+    nlos_angle : float
+        α, radians, in ``[0, edge.wedge_angle - pi - receiver_angle]``.
+    r_receiver, r_source : float
+        Distances from the edge, metres.
+    receiver_angle : float
+        ψ, radians.
+
+    Returns
+    -------
+    receiver, source : (2,) arrays
+        Plan points, metres, in the frame of ``edge``.
+    """
+    _check_geometry(edge.wedge_angle, r_receiver, r_source, receiver_angle)
+    geom = _layout(edge.wedge_angle, r_receiver, r_source, receiver_angle, nlos_angle)
+    f0 = np.arctan2(edge.face0[1], edge.face0[0])
+
+    def at(r, theta):
+        a = f0 + edge.orientation * theta
+        return np.asarray(edge.apex, dtype=float) + r * np.array([np.cos(a), np.sin(a)])
+
+    return at(geom.r_r, geom.theta_r), at(geom.r_s, geom.theta_s)
+
+
+def _band_weights(freqs: np.ndarray, weights) -> np.ndarray:
+    """Normalised averaging weights over ``freqs``: trapezoid, or the caller's."""
+    if weights is None:
+        # trapezoid rule / band width, as np.trapezoid(x, f) / (f[-1] - f[0]):
+        #   w_i = (f_{i+1} - f_{i-1}) / 2, half intervals at the ends
+        df = np.diff(freqs)
+        w = 0.5 * (np.concatenate([df, [0.0]]) + np.concatenate([[0.0], df]))
+        return w / (freqs[-1] - freqs[0])
+    w = np.asarray(weights, dtype=float)
+    if w.shape != freqs.shape or not np.all(np.isfinite(w)) or np.any(w < 0) or w.sum() <= 0:
+        raise CalibrationError(
+            f"weights: expected {freqs.shape[0]} finite non-negative numbers with a positive "
+            f"sum, got shape {w.shape}"
+        )
+    return w / w.sum()
+
+
+def _btm_spectra(setup: CalibrationSetup, nlos_angles: np.ndarray, step: float = 2e-6):
+    """|H_btm(f)| (1/m) at ``setup.freqs()`` for each NLOS angle, ``(N, n_freq)``.
+
+    The same bins and Fourier sum as
+    :func:`nlosloc.propagation.btm.btm_transfer_function` (``relative_to_onset``,
+    whose phase does not change the magnitude), with the Fourier kernel built once
+    for all angles; ``tests/test_calibration.py`` checks the two agree.
+    """
+    f = setup.freqs()
+    n = max(int(np.ceil(setup.duration / step)), 1)
+    s_edges = np.concatenate(
+        [[0.0], step * np.geomspace(1e-8, 1.0, 40), step * np.arange(2, n + 1)]
+    )
+    t = (0.5 * (np.sqrt(s_edges[:-1]) + np.sqrt(s_edges[1:]))) ** 2
+    # H(f) = sum_bins e^{-j 2 pi f t_b} integral_b h(t) dt
+    kernel = np.exp(-2j * np.pi * f[:, None] * t[None, :])
+    out = np.empty((len(nlos_angles), len(f)))
+    for i, a in enumerate(nlos_angles):
+        vals = btm_bin_integrals(setup.wedge(float(a)), s_edges, setup.c, n_gauss=6)
+        out[i] = np.abs(kernel @ vals)
+    return out
+
+
+def _loss_curve(setup: CalibrationSetup, nlos_angles, weights=None) -> np.ndarray:
+    """Band-averaged BTM loss (dB) at each of ``nlos_angles`` (radians), any shape."""
+    alphas = np.asarray(nlos_angles, dtype=float)
+    w = _band_weights(setup.freqs(), weights)
+    mag = _btm_spectra(setup, alphas.ravel())
+    # loss(f) = -20 log10(|H(f)| (r_S + r_R)): level below free field at the same path
+    loss_f = -20.0 * np.log10(np.maximum(mag, 1e-300) * (setup.r_source + setup.r_receiver))
+    # L = integral_band loss df / (f_hi - f_lo)   (eq. 5, band average)
+    return (loss_f @ w).reshape(alphas.shape)
+
+
+def predicted_loss(
+    nlos_angle,
+    *,
+    wedge_angle: float,
+    r_receiver: float,
+    r_source: float,
+    band,
+    c: float,
+    n_freq: int = 32,
+    weights=None,
+    receiver_angle: float = np.pi / 4,
+    duration: float = 0.05,
+):
+    """Band-averaged diffraction loss that BTM predicts at an NLOS angle.
+
+    L(α) = sum_i w_i [-20 log10(|H_btm(f_i; α)| (r_S + r_R))],  sum_i w_i = 1
+
+    the diffracted level below free field over the same path length, averaged
+    over ``n_freq`` linearly spaced frequencies of ``band`` (trapezoid weights
+    unless ``weights`` are given): the model's counterpart of the front end's
+    ``diffraction_loss(..., mean=True)`` (eq. 5 as a band average). The geometry
+    is described in the module docstring.
+
+    Parameters
+    ----------
+    nlos_angle : float or array_like
+        α, radians, any shape, in ``[0, wedge_angle - pi - receiver_angle]``.
+    wedge_angle : float
+        Open wedge angle θ_W, radians (thin screen 2π, corner 3π/2).
+    r_receiver, r_source : float
+        Distances of the receiver and the source from the edge, metres.
+    band : (2,) sequence of float
+        ``(f_lo, f_hi)``, Hz.
+    c : float
+        Speed of sound, m/s.
+    n_freq : int
+        Number of frequencies in the band.
+    weights : (n_freq,) array_like, optional
+        Non-negative averaging weights over the frequencies (normalised here),
+        e.g. the measured spectrum's SNR; default the trapezoid rule.
+    receiver_angle : float
+        ψ, the receiver's angle from the face on its side, radians (45° default:
+        the geometry of the physics notes' thin-screen table).
+    duration : float
+        BTM response length transformed, seconds.
+
+    Returns
+    -------
+    float or numpy.ndarray
+        Loss, dB, the shape of ``nlos_angle`` (a float for a scalar).
+
+    Raises
+    ------
+    CalibrationError
+        On invalid settings or an NLOS angle outside the geometry's range.
+    """
+    setup = CalibrationSetup(
+        wedge_angle=wedge_angle,
+        r_receiver=r_receiver,
+        r_source=r_source,
+        receiver_angle=receiver_angle,
+        band=tuple(band),
+        c=c,
+        n_freq=n_freq,
+        duration=duration,
+    )
+    out = _loss_curve(setup, nlos_angle, weights)
+    return float(out) if out.ndim == 0 else out
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """Polynomial map from the band-averaged diffraction loss to the NLOS angle.
+
+    θ̂_d = f(L_d) = sum_k coefficients[k] L_d^k   (radians, L_d in dB; eq. 6's input)
+
+    Attributes
+    ----------
+    coefficients : tuple of float
+        Polynomial coefficients, lowest power first, rad / dB^k.
+    loss_range : tuple of float
+        ``(min, max)`` of the fitted losses, dB; outside it the inverse is clipped.
+    angle_range : tuple of float
+        ``(min, max)`` of the fitted NLOS angles, radians.
+    residual_rms_deg : float
+        RMS of fitted minus true angle over the fitted samples, degrees.
+    setup : CalibrationSetup
+        Geometry, band and model settings of the fit.
+    samples_angle : tuple of float
+        NLOS angles fitted, radians ``(N,)``.
+    samples_loss : tuple of float
+        Their predicted losses, dB ``(N,)``.
+    nlosloc_version : str
+        Version of nlosloc that made the fit.
+    format : str
+        File format stamp, ``CALIBRATION_FORMAT``.
+    """
+
+    coefficients: tuple[float, ...]
+    loss_range: tuple[float, float]
+    angle_range: tuple[float, float]
+    residual_rms_deg: float
+    setup: CalibrationSetup
+    samples_angle: tuple[float, ...]
+    samples_loss: tuple[float, ...]
+    nlosloc_version: str = __version__
+    format: str = CALIBRATION_FORMAT
+
+    def __post_init__(self):
+        if self.format != CALIBRATION_FORMAT:
+            raise CalibrationError(
+                f"format: expected {CALIBRATION_FORMAT!r}, got {self.format!r} (written by "
+                f"nlosloc {self.nlosloc_version}; this is nlosloc {__version__})"
+            )
+        coef = _float_tuple(self.coefficients, "coefficients")
+        if len(coef) < 2:
+            raise CalibrationError(f"coefficients: expected at least 2, got {len(coef)}")
+        object.__setattr__(self, "coefficients", coef)
+        for name in ("loss_range", "angle_range"):
+            lo_hi = _float_tuple(getattr(self, name), name)
+            if len(lo_hi) != 2 or not lo_hi[0] < lo_hi[1]:
+                raise CalibrationError(
+                    f"{name}: expected (min, max) with min < max, got {getattr(self, name)!r}"
+                )
+            object.__setattr__(self, name, lo_hi)
+        rms = _finite_number(self.residual_rms_deg, "residual_rms_deg")
+        if rms < 0:
+            raise CalibrationError(f"residual_rms_deg: expected >= 0, got {rms!r}")
+        object.__setattr__(self, "residual_rms_deg", rms)
+        if not isinstance(self.setup, CalibrationSetup):
+            raise CalibrationError(f"setup: expected a CalibrationSetup, got {self.setup!r}")
+        sa = _float_tuple(self.samples_angle, "samples_angle")
+        sl = _float_tuple(self.samples_loss, "samples_loss")
+        if len(sa) != len(sl):
+            raise CalibrationError(
+                f"samples: {len(sa)} angles but {len(sl)} losses; expected the same number"
+            )
+        object.__setattr__(self, "samples_angle", sa)
+        object.__setattr__(self, "samples_loss", sl)
+        if not isinstance(self.nlosloc_version, str):
+            raise CalibrationError(
+                f"nlosloc_version: expected a string, got {self.nlosloc_version!r}"
+            )
+
+    @property
+    def degree(self) -> int:
+        """Degree of the polynomial."""
+        return len(self.coefficients) - 1
+
+    def is_clipped(self, loss_db):
+        """Whether a loss lies outside the fitted range (so its angle is clipped).
+
+        Parameters
+        ----------
+        loss_db : float or array_like
+            Band-averaged diffraction loss, dB, any shape.
+
+        Returns
+        -------
+        bool or numpy.ndarray
+            True where ``loss_db`` is below ``loss_range[0]`` or above
+            ``loss_range[1]``; the shape of ``loss_db``.
+        """
+        x = np.asarray(loss_db, dtype=float)
+        out = (x < self.loss_range[0]) | (x > self.loss_range[1])
+        return bool(out) if out.ndim == 0 else out
+
+    def angle(self, loss_db):
+        """NLOS angle from the diffraction loss, θ̂_d = f(L_d) (the input of eq. 6).
+
+        The loss is clipped to ``loss_range`` first (see :meth:`is_clipped`).
+
+        Parameters
+        ----------
+        loss_db : float or array_like
+            Band-averaged diffraction loss, dB, any shape, measured on
+            ``setup.band`` (the front end's ``loss_db``).
+
+        Returns
+        -------
+        float or numpy.ndarray
+            NLOS angle, radians, positive into the shadow; the shape of ``loss_db``.
+        """
+        x = np.clip(np.asarray(loss_db, dtype=float), *self.loss_range)
+        # θ̂_d = f(L_d) = sum_k c_k L_d^k
+        out = npoly.polyval(x, self.coefficients)
+        return float(out) if np.ndim(out) == 0 else out
+
+    def slope(self, loss_db):
+        """Slope d θ̂_d / d L_d at the (clipped) loss, rad/dB, the shape of ``loss_db``."""
+        x = np.clip(np.asarray(loss_db, dtype=float), *self.loss_range)
+        out = npoly.polyval(x, npoly.polyder(self.coefficients))
+        return float(out) if np.ndim(out) == 0 else out
+
+    def angle_std(self, loss_db, loss_std_db: float = 0.0):
+        """Uncertainty of :meth:`angle`, radians.
+
+        σ² = σ_fit² + (f'(L_c) σ_L)² + (f'(L_c) (L - L_c))²
+
+        with σ_fit the fit's residual RMS, σ_L the measured loss's standard
+        deviation and L_c the loss clipped to the fitted range (the last term,
+        zero inside the range, is the extrapolation the clipping gave up).
+
+        Parameters
+        ----------
+        loss_db : float or array_like
+            Band-averaged diffraction loss, dB, any shape.
+        loss_std_db : float or array_like
+            Standard deviation of the measured loss, dB (>= 0), broadcast with
+            ``loss_db``.
+
+        Returns
+        -------
+        float or numpy.ndarray
+            Standard deviation, radians; the broadcast shape.
+        """
+        x = np.asarray(loss_db, dtype=float)
+        s_l = np.asarray(loss_std_db, dtype=float)
+        if np.any(~np.isfinite(s_l)) or np.any(s_l < 0):
+            raise CalibrationError(f"loss_std_db: expected finite values >= 0, got {loss_std_db!r}")
+        xc = np.clip(x, *self.loss_range)
+        d = np.asarray(self.slope(x))
+        fit = np.deg2rad(self.residual_rms_deg)
+        out = np.sqrt(fit**2 + (d * s_l) ** 2 + (d * (x - xc)) ** 2)
+        return float(out) if out.ndim == 0 else out
+
+    def to_dict(self) -> dict:
+        """JSON-ready content of a ``nlosloc-calibration/1`` file."""
+        return {
+            "format": self.format,
+            "generator": {"name": "nlosloc", "version": self.nlosloc_version},
+            "description": (
+                "NLOS angle (rad, positive into the shadow) = sum_k coefficients[k] * "
+                "loss_db**k, loss_db the band-averaged BTM diffraction loss below free "
+                "field at the same path length (dB); loss clipped to loss_range_db"
+            ),
+            "coefficients": list(self.coefficients),
+            "loss_range_db": list(self.loss_range),
+            "nlos_angle_range_rad": list(self.angle_range),
+            "residual_rms_deg": self.residual_rms_deg,
+            "setup": self.setup.to_dict(),
+            "samples": {
+                "nlos_angle_rad": list(self.samples_angle),
+                "loss_db": list(self.samples_loss),
+            },
+        }
+
+    def to_json(self, path) -> Path:
+        """Write the calibration as a ``nlosloc-calibration/1`` JSON file.
+
+        Parameters
+        ----------
+        path : str or pathlib.Path
+            File to write (its folder must exist).
+
+        Returns
+        -------
+        pathlib.Path
+            The file written.
+        """
+        path = Path(path)
+        text = json.dumps(self.to_dict(), indent=2, allow_nan=False) + "\n"
+        try:
+            path.write_text(text)
+        except OSError as e:
+            raise CalibrationError(f"{path}: cannot write calibration file: {e.strerror}") from e
+        return path
+
+    @classmethod
+    def from_dict(cls, data: Mapping, source: str = "calibration") -> Calibration:
+        """Validate and build a calibration from a file's content.
+
+        Parameters
+        ----------
+        data : Mapping
+            Content as written by :meth:`to_dict`.
+        source : str
+            Name of where it came from (a file name), prefixed to every error.
+
+        Raises
+        ------
+        CalibrationError
+            ``"<source>: <what was wrong>"``, on one line.
+        """
+
+        def need(table, key, where=""):
+            if not isinstance(table, Mapping):
+                raise CalibrationError(
+                    f"{source}: {where.rstrip('.') or 'top level'}: "
+                    f"expected a JSON object, got {type(table).__name__}"
+                )
+            if key not in table:
+                raise CalibrationError(f"{source}: missing key {where + key!r}")
+            return table[key]
+
+        fmt = need(data, "format")
+        gen = data.get("generator", {}) if isinstance(data, Mapping) else {}
+        version = gen.get("version", "unknown") if isinstance(gen, Mapping) else "unknown"
+        if fmt != CALIBRATION_FORMAT:
+            raise CalibrationError(
+                f"{source}: format: expected {CALIBRATION_FORMAT!r}, got {fmt!r} (written by "
+                f"nlosloc {version}; this is nlosloc {__version__})"
+            )
+        try:
+            s = need(data, "setup")
+            n_freq = need(s, "n_freq", "setup.")
+            setup = CalibrationSetup(
+                wedge_angle=need(s, "wedge_angle_rad", "setup."),
+                r_receiver=need(s, "r_receiver_m", "setup."),
+                r_source=need(s, "r_source_m", "setup."),
+                receiver_angle=need(s, "receiver_angle_rad", "setup."),
+                band=need(s, "band_hz", "setup."),
+                c=need(s, "c_m_s", "setup."),
+                n_freq=n_freq,
+                duration=need(s, "duration_s", "setup."),
+            )
+            samples = need(data, "samples")
+            return cls(
+                coefficients=need(data, "coefficients"),
+                loss_range=need(data, "loss_range_db"),
+                angle_range=need(data, "nlos_angle_range_rad"),
+                residual_rms_deg=need(data, "residual_rms_deg"),
+                setup=setup,
+                samples_angle=need(samples, "nlos_angle_rad", "samples."),
+                samples_loss=need(samples, "loss_db", "samples."),
+                nlosloc_version=str(version),
+            )
+        except CalibrationError as e:
+            msg = str(e)
+            if msg.startswith(f"{source}: "):
+                raise
+            raise CalibrationError(f"{source}: {msg}") from None
+
+    @classmethod
+    def from_json(cls, path) -> Calibration:
+        """Read and validate a ``nlosloc-calibration/1`` JSON file.
+
+        Parameters
+        ----------
+        path : str or pathlib.Path
+            The file.
+
+        Returns
+        -------
+        Calibration
+
+        Raises
+        ------
+        CalibrationError
+            One line naming the file: unreadable, not JSON, wrong format stamp, a
+            missing key, or a non-finite or ill-typed value.
+        """
+        path = Path(path)
+        try:
+            text = path.read_text()
+        except OSError as e:
+            raise CalibrationError(f"{path}: cannot read calibration file: {e.strerror}") from e
+        except UnicodeDecodeError as e:
+            raise CalibrationError(f"{path}: not a JSON file (not UTF-8 text)") from e
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as e:
+            raise CalibrationError(
+                f"{path}: not a JSON file ({e.msg} at line {e.lineno}, column {e.colno})"
+            ) from None
+        if not isinstance(data, dict):
+            raise CalibrationError(
+                f"{path}: expected a JSON object at the top level, got {type(data).__name__}"
+            )
+        return cls.from_dict(data, source=str(path))
+
+
+def fit_calibration(setup: CalibrationSetup, nlos_angles, losses, degree: int) -> Calibration:
+    """Fit θ̂_d = f(L_d) by least squares to losses predicted at known angles.
+
+    Parameters
+    ----------
+    setup : CalibrationSetup
+        What the losses were computed for (recorded in the result).
+    nlos_angles : (N,) array_like
+        NLOS angles, radians, strictly increasing.
+    losses : (N,) array_like
+        Band-averaged losses at those angles, dB.
+    degree : int
+        Polynomial degree (>= 1, < N).
+
+    Returns
+    -------
+    Calibration
+
+    Raises
+    ------
+    CalibrationError
+        When the loss is not strictly increasing with the angle (no inverse),
+        or the fitted polynomial is not increasing over the loss range.
+    """
+    a = np.asarray(nlos_angles, dtype=float)
+    loss = np.asarray(losses, dtype=float)
+    if a.ndim != 1 or a.shape != loss.shape:
+        raise CalibrationError(
+            f"expected angles and losses of the same (N,) shape, got {a.shape} and {loss.shape}"
+        )
+    if not (np.all(np.isfinite(a)) and np.all(np.isfinite(loss))):
+        raise CalibrationError("angles and losses must be finite")
+    if isinstance(degree, bool) or not isinstance(degree, int | np.integer) or degree < 1:
+        raise CalibrationError(f"degree: expected an integer >= 1, got {degree!r}")
+    if len(a) < degree + 2:
+        raise CalibrationError(
+            f"degree {degree} needs at least {degree + 2} angles to leave a residual, got {len(a)}"
+        )
+    if np.any(np.diff(a) <= 0):
+        raise CalibrationError("angles must be strictly increasing")
+    bad = np.flatnonzero(np.diff(loss) <= 0)
+    if len(bad):
+        i = int(bad[0])
+        raise CalibrationError(
+            f"the predicted loss is not increasing with the NLOS angle: "
+            f"{loss[i]:.3f} dB at {np.rad2deg(a[i]):.2f} deg, {loss[i + 1]:.3f} dB at "
+            f"{np.rad2deg(a[i + 1]):.2f} deg (wedge {np.rad2deg(setup.wedge_angle):.1f} deg, "
+            f"band {setup.band[0]:g}-{setup.band[1]:g} Hz); it cannot be inverted"
+        )
+    # least squares: min_c sum_i (sum_k c_k L_i^k - α_i)^2
+    coef = npoly.polyfit(loss, a, int(degree))
+    dense = np.linspace(loss[0], loss[-1], 2001)
+    if np.any(npoly.polyval(dense, npoly.polyder(coef)) <= 0):
+        raise CalibrationError(
+            f"the degree-{degree} fit is not increasing over {loss[0]:.2f}-{loss[-1]:.2f} dB "
+            f"(its inverse would be ambiguous); try another degree"
+        )
+    resid = npoly.polyval(loss, coef) - a
+    return Calibration(
+        coefficients=tuple(float(x) for x in coef),
+        loss_range=(float(loss[0]), float(loss[-1])),
+        angle_range=(float(a[0]), float(a[-1])),
+        residual_rms_deg=float(np.rad2deg(np.sqrt(np.mean(resid**2)))),
+        setup=setup,
+        samples_angle=tuple(float(x) for x in a),
+        samples_loss=tuple(float(x) for x in loss),
+    )
+
+
+def calibrate(
+    *,
+    wedge_angle: float = 2.0 * np.pi,
+    r_receiver: float = 2.0,
+    r_source: float = 1.5,
+    band=(500.0, 8000.0),
+    c: float = 343.0,
+    angles_deg=range(1, 90),
+    degree: int = 5,
+    receiver_angle: float = np.pi / 4,
+    n_freq: int = 32,
+    duration: float = 0.05,
+) -> Calibration:
+    """Fit the loss-to-angle polynomial to BTM's predicted loss (``nlosloc calibrate``).
+
+    Computes :func:`predicted_loss` at ``angles_deg``, checks that it increases
+    with the angle, and fits θ̂_d = f(L_d) by least squares (eq. 6's input).
+
+    Parameters
+    ----------
+    wedge_angle : float
+        Open wedge angle, radians (2π thin screen, 3π/2 corner).
+    r_receiver, r_source : float
+        Distances from the edge, metres.
+    band : (2,) sequence of float
+        Band of the loss average, Hz; use the band the front end measures on.
+    c : float
+        Speed of sound, m/s.
+    angles_deg : iterable of float
+        NLOS angles sampled, degrees, increasing, within
+        ``[0, wedge_angle - 180 deg - receiver_angle]``.
+    degree : int
+        Polynomial degree. 5 fits the default geometry to 0.22° RMS; 3 leaves
+        1.1° RMS (3° at the ends of 1°..89°), and 2 and 4 are not monotonic there.
+    receiver_angle : float
+        ψ, the receiver's angle from the face on its side, radians.
+    n_freq : int
+        Frequencies in the band.
+    duration : float
+        BTM response length, seconds.
+
+    Returns
+    -------
+    Calibration
+    """
+    setup = CalibrationSetup(
+        wedge_angle=wedge_angle,
+        r_receiver=r_receiver,
+        r_source=r_source,
+        receiver_angle=receiver_angle,
+        band=tuple(band),
+        c=c,
+        n_freq=n_freq,
+        duration=duration,
+    )
+    alphas = np.deg2rad(np.asarray(list(angles_deg), dtype=float))
+    if alphas.ndim != 1 or len(alphas) == 0:
+        raise CalibrationError(f"angles_deg: expected a list of angles, got {angles_deg!r}")
+    if np.any(alphas < 0) or np.any(alphas > setup.max_nlos_angle + 1e-12):
+        raise CalibrationError(
+            f"angles_deg: expected angles in [0, {np.rad2deg(setup.max_nlos_angle):.3f}] deg "
+            f"for a {np.rad2deg(wedge_angle):.1f} deg wedge with the receiver "
+            f"{np.rad2deg(receiver_angle):.3f} deg from its face (beyond, the source is "
+            f"inside the wall), got {np.rad2deg(alphas.min()):.3f}..{np.rad2deg(alphas.max()):.3f}"
+        )
+    losses = _loss_curve(setup, alphas)
+    return fit_calibration(setup, alphas, losses, degree)
+
+
+def calibrate_cli(args: Mapping) -> Calibration:
+    """Run ``nlosloc calibrate`` from its parsed options, writing ``out`` if given.
+
+    Reads the keys ``wedge_angle_deg``, ``r_receiver``, ``r_source``, ``band``
+    (``[f_lo, f_hi]`` Hz), ``degree``, ``c``, ``receiver_angle_deg`` and ``out``
+    (file); a key that is missing or None takes :func:`calibrate`'s default.
+    Other keys (such as argparse's subcommand fields) are not read.
+
+    Parameters
+    ----------
+    args : Mapping
+        E.g. ``vars(namespace)``.
+
+    Returns
+    -------
+    Calibration
+    """
+    get = args.get
+    kwargs = {}
+    if get("wedge_angle_deg") is not None:
+        kwargs["wedge_angle"] = float(
+            np.deg2rad(_finite_number(get("wedge_angle_deg"), "--wedge-angle-deg"))
+        )
+    if get("receiver_angle_deg") is not None:
+        kwargs["receiver_angle"] = float(
+            np.deg2rad(_finite_number(get("receiver_angle_deg"), "--receiver-angle-deg"))
+        )
+    for key in ("r_receiver", "r_source", "c"):
+        if get(key) is not None:
+            kwargs[key] = _finite_number(get(key), f"--{key.replace('_', '-')}")
+    if get("band") is not None:
+        kwargs["band"] = tuple(_float_tuple(get("band"), "--band"))
+    if get("degree") is not None:
+        kwargs["degree"] = get("degree")
+    cal = calibrate(**kwargs)
+    if get("out") is not None:
+        cal.to_json(get("out"))
+    return cal
+
+
+def default_path() -> Path:
+    """Path of the built-in calibration file, ``default_calibration.json`` beside this module."""
+    return Path(__file__).with_name("default_calibration.json")
+
+
+def default_calibration() -> Calibration:
+    """The built-in calibration (see the module docstring for how it was made)."""
+    return Calibration.from_json(default_path())
+
+
+def load_calibration(path=None) -> Calibration:
+    """Read a calibration file, or the built-in one when ``path`` is None.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path, optional
+        A ``nlosloc-calibration/1`` file.
+
+    Returns
+    -------
+    Calibration
+    """
+    return default_calibration() if path is None else Calibration.from_json(path)

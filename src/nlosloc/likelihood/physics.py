@@ -1,0 +1,238 @@
+"""The physics likelihood: every cell scored on the paths it would send to the array.
+
+Beyond the published method. For a candidate target at cell x, with A the
+array centre, E the diffraction point (the occluding edge the first arrival
+came by) and each perceived wall w (A'_w the array mirrored in it):
+
+* the first arrival must be a diffraction: x lies in the region E hides from A
+  (turned past the line of sight A -> E toward the hidden side by
+  psi(x) in (0, psi_max)); cells in plain view get no support;
+* the diffraction path is L_d(x) = |x - E| + |E - A|;
+* a reflection off w is L_r(x) = |x - A'_w|, arriving from the point P_w(x)
+  where x -> A'_w crosses w, i.e. from the direction of P_w(x) seen from A;
+* each later arrival j is scored against each wall's predicted path on the
+  time difference t_j - t_1 = (L_r - L_d) / c (no emission time needed) and
+  on its direction; the best assignment counts, with a floor for arrivals no
+  path explains (the strongest later arrival is not always the specular);
+* the measured diffraction loss (eq. 5, band average) is compared with what
+  BTM predicts for the cell: M_r - M_d = loss_BTM(psi, L) - 20 log10(L_r / L_d)
+  (the reflection taken lossless, as in the paper), with
+  loss_BTM = -20 log10(|H_BTM| (r_S + r_R)) averaged over the band.
+
+Deep in the shadow the time difference barely changes along the reflection
+ray; the loss cue and a second viewpoint (the robot moving) carry the range.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+from scipy.interpolate import RegularGridInterpolator
+
+from nlosloc.propagation.btm import WedgeGeometry, btm_transfer_function
+
+
+@dataclass(frozen=True)
+class PhysicsConfig:
+    """Uncertainties of the physics likelihood.
+
+    Attributes
+    ----------
+    sigma_time : float
+        Of a measured arrival-time difference, s (two onsets of ~2 samples each,
+        and the diffracted pulse's reshaping, which wave physics shows to delay
+        its peak by tens of microseconds).
+    sigma_azimuth : float
+        Of a reflection's direction, rad.
+    sigma_loss : float
+        Of the measured diffraction loss, dB (spectral estimates of single
+        arrivals scatter by a few dB).
+    floor : float
+        Likelihood of cells no observation supports (keeps the belief alive).
+    unexplained : float
+        Likelihood factor for a later arrival that no predicted path explains.
+    wall_margin : float
+        Metres beyond a perceived wall's ends that still reflect (walls are
+        seen only in part).
+    range_scale : float
+        Half-normal scale of the distance behind the edge, m (a weak prior).
+    """
+
+    sigma_time: float = 1.0e-4
+    sigma_azimuth: float = np.deg2rad(2.0)
+    sigma_loss: float = 3.0
+    floor: float = 1e-4
+    unexplained: float = 0.05
+    wall_margin: float = 0.5
+    range_scale: float = 6.0
+
+
+@dataclass(frozen=True)
+class EdgeGeometry:
+    """What the likelihood needs to know of the diffraction edge.
+
+    Attributes
+    ----------
+    point : (2,) array
+        Diffraction point, m.
+    side : int
+        +1 when the hidden region lies counter-clockwise of the line of sight.
+    solid_direction : (2,) array
+        Unit vector from the edge into the wall (along a thin wall; the bisector
+        of a corner).
+    wedge_angle : float
+        Open wedge angle, rad (2 pi for a wall's free end, 3 pi / 2 for a corner).
+    """
+
+    point: np.ndarray
+    side: int
+    solid_direction: np.ndarray
+    wedge_angle: float = 2 * np.pi
+
+
+def receiver_angle(origin, edge: EdgeGeometry) -> tuple[float, float]:
+    """The array's angle about the edge from the far face, and the largest NLOS angle.
+
+    Returns
+    -------
+    theta_r : float
+        rad, in (pi, theta_W) for an array that sees past the edge.
+    psi_max : float
+        Largest angle behind the shadow boundary before the far face, rad.
+    """
+    v = np.asarray(origin, float) - edge.point
+    u = edge.solid_direction / np.hypot(*edge.solid_direction)
+    alpha = float(np.arccos(np.clip(v @ u / np.hypot(*v), -1, 1)))  # from the solid's axis
+    half_solid = 0.5 * (2 * np.pi - edge.wedge_angle)
+    theta_r = edge.wedge_angle - (alpha - half_solid)
+    return theta_r, max(theta_r - np.pi, 1e-3)
+
+
+@lru_cache(maxsize=32)
+def _loss_table(wedge_angle: float, theta_r: float, band: tuple, c: float):
+    """BTM loss (dB, band average) over NLOS angle and distance parameter L."""
+    psi_max = max(theta_r - np.pi, 2e-3)
+    psis = np.linspace(1e-3, psi_max - 1e-3, 30)
+    ells = np.geomspace(0.2, 6.0, 5)
+    freqs = np.linspace(band[0], band[1], 16)
+    table = np.empty((len(psis), len(ells)))
+    for j, ell in enumerate(ells):
+        r = 2.0 * ell  # r_s = r_r = 2 L gives L = r_s r_r / (r_s + r_r)
+        for i, psi in enumerate(psis):
+            g = WedgeGeometry(r, theta_r - np.pi - psi, r, theta_r, 0.0, wedge_angle)
+            h = btm_transfer_function(g, freqs, c, duration=0.01, step=5e-6)
+            table[i, j] = float(np.mean(-20 * np.log10(np.abs(h) * 2 * r)))
+    return RegularGridInterpolator((psis, np.log(ells)), table, bounds_error=False, fill_value=None)
+
+
+def tabulated_loss(psi, r_s, r_r, wedge_angle: float, theta_r: float, band, c: float):
+    """BTM diffraction loss relative to free field over the same path, dB (band average).
+
+    Interpolated in a cached table over the NLOS angle ``psi`` and the distance
+    parameter L = r_s r_r / (r_s + r_r) (on which the loss depends, far from the
+    edge, through kL).
+    """
+    key_band = (round(float(band[0]), -1), round(float(band[1]), -1))
+    # the table is cached per wedge, receiver angle (to 5 degrees) and band (to 10 Hz)
+    step = np.deg2rad(5.0)
+    interp = _loss_table(
+        round(float(wedge_angle), 6), round(float(theta_r) / step) * step, key_band, float(c)
+    )
+    ell = np.asarray(r_s) * r_r / (np.asarray(r_s) + r_r)
+    pts = np.stack([np.broadcast_to(psi, ell.shape), np.log(np.maximum(ell, 1e-3))], axis=-1)
+    return interp(pts)
+
+
+def log_physics(
+    xs,
+    ys,
+    origin,
+    edge: EdgeGeometry,
+    walls,
+    first_onset: float,
+    later,
+    loss_db: float | None,
+    band,
+    c: float,
+    cfg: PhysicsConfig | None = None,
+):
+    """Log-likelihood of the physics model over the grid.
+
+    Parameters
+    ----------
+    xs, ys : arrays
+        Cell centres, m.
+    origin : (2,) array
+        Array centre, m.
+    edge : EdgeGeometry
+    walls : list of Segment
+        Perceived walls (``p0``, ``p1``, ``normal``, ``direction``, ``length``).
+    first_onset : float
+        Onset of the first (diffracted) arrival, s.
+    later : list of (onset, azimuth_map)
+        The later arrivals, s and rad.
+    loss_db : float or None
+        Measured diffraction loss, band average, dB (None: not used).
+    band : (f_lo, f_hi)
+        Hz.
+    c : float
+        m/s.
+    cfg : PhysicsConfig, optional
+
+    Returns
+    -------
+    (ny, nx) array
+    """
+    cfg = cfg or PhysicsConfig()
+    A = np.asarray(origin, float)
+    E = edge.point
+    X, Y = np.meshgrid(xs, ys)
+    # NLOS angle of each cell behind the shadow boundary (positive into the hidden side)
+    b0 = np.arctan2(*(E - A)[::-1])
+    psi = edge.side * np.angle(np.exp(1j * (np.arctan2(Y - E[1], X - E[0]) - b0)))
+    theta_r, psi_max = receiver_angle(A, edge)
+    r_s = np.hypot(X - E[0], Y - E[1])
+    r_r = float(np.hypot(*(E - A)))
+    hidden = (psi > 0) & (psi < psi_max) & (r_s > 0.05)
+    l_d = r_s + r_r
+
+    refl = np.full(X.shape, cfg.unexplained)
+    best_lr = np.full(X.shape, np.nan)
+    for w in walls:
+        n = w.normal
+        a_img = A - 2.0 * ((A - w.p0) @ n) * n
+        dxa = a_img[0] - X
+        dya = a_img[1] - Y
+        den = n[0] * dxa + n[1] * dya
+        with np.errstate(divide="ignore", invalid="ignore"):
+            tau = (n @ w.p0 - (n[0] * X + n[1] * Y)) / den
+        px, py = X + tau * dxa, Y + tau * dya
+        u = (px - w.p0[0]) * w.direction[0] + (py - w.p0[1]) * w.direction[1]
+        valid = (tau > 0) & (tau < 1) & (u > -cfg.wall_margin) & (u < w.length + cfg.wall_margin)
+        l_r = np.hypot(dxa, dya)
+        az = np.arctan2(py - A[1], px - A[0])
+        for onset, az_meas in later:
+            dt_pred = (l_r - l_d) / c
+            s = np.exp(
+                -0.5 * ((onset - first_onset - dt_pred) / cfg.sigma_time) ** 2
+                - 0.5 * (np.angle(np.exp(1j * (az - az_meas))) / cfg.sigma_azimuth) ** 2
+            )
+            s = np.where(valid, s, 0.0)
+            better = s > refl
+            best_lr = np.where(better, l_r, best_lr)
+            refl = np.maximum(refl, s)
+
+    like = refl * np.exp(-0.5 * (r_s / cfg.range_scale) ** 2)
+    if loss_db is not None:
+        have = np.isfinite(best_lr) & hidden
+        pred = np.full(X.shape, np.nan)
+        if have.any():
+            pred[have] = tabulated_loss(
+                psi[have], r_s[have], r_r, edge.wedge_angle, theta_r, band, c
+            ) - 20 * np.log10(best_lr[have] / l_d[have])
+        loss_term = np.where(have, np.exp(-0.5 * ((loss_db - pred) / cfg.sigma_loss) ** 2), 1.0)
+        like = like * loss_term
+    like = np.where(hidden, like, 0.0)
+    return np.log(cfg.floor + (1.0 - cfg.floor) * like)

@@ -1,0 +1,313 @@
+"""The localizer: camera frames and sound events fused in a grid recursive Bayesian estimator.
+
+The per-event step reads like the algorithm (the paper's Fig. 2 and eqs. 1–9):
+predict the belief to the event's time (eq. 1), build the event's auditory
+likelihood (eq. 9: diffraction x reflection, or the physics model), multiply
+it with the prior and normalise (eq. 2), estimate. Camera frames in between
+update the belief with the detection / no-detection likelihood (eq. 4), so
+eq. 3's visual x auditory product is taken over time.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from nlosloc.errors import NlosError
+from nlosloc.filter import Grid, GridFilter
+from nlosloc.likelihood.paper import log_diffraction, log_direct, log_reflection
+from nlosloc.likelihood.physics import PhysicsConfig, log_physics
+from nlosloc.likelihood.visual import log_camera
+from nlosloc.observe import EventObservation, ObserveConfig, edge_geometry, observe_session
+from nlosloc.perception import OccupancyGrid
+
+RESULT_FORMAT = "nlosloc-result/1"
+
+
+@dataclass(frozen=True)
+class LocalizeConfig:
+    """Settings of the localizer.
+
+    Attributes
+    ----------
+    method : str
+        ``physics`` (default) or ``paper``.
+    resolution : float
+        Grid cell, m.
+    margin : float
+        Grid margin beyond everything seen, m.
+    max_extent : float
+        Largest grid side, m.
+    speed : float
+        Typical target speed for the random-walk motion model, m/s.
+    sigma_direct : float
+        Direction uncertainty of a direct (LOS) arrival, rad.
+    sigma_reflection : float
+        Direction uncertainty of the mirrored reflection ray, rad.
+    sigma_diffraction : float
+        Least direction uncertainty of the diffraction ray (paper method), rad.
+    range_scale : float
+        Half-normal range prior along rays, m.
+    detection_sigma : float
+        Standard deviation of a camera detection, m.
+    p_detect : float
+        Probability of detection when the session does not give it.
+    observe : ObserveConfig
+    physics : PhysicsConfig
+    """
+
+    method: str = "physics"
+    resolution: float = 0.05
+    margin: float = 2.0
+    max_extent: float = 24.0
+    speed: float = 0.05
+    sigma_direct: float = np.deg2rad(2.0)
+    sigma_reflection: float = np.deg2rad(3.0)
+    sigma_diffraction: float = np.deg2rad(6.0)
+    range_scale: float = 5.0
+    detection_sigma: float = 0.1
+    p_detect: float = 0.9
+    observe: ObserveConfig = field(default_factory=ObserveConfig)
+    physics: PhysicsConfig = field(default_factory=PhysicsConfig)
+
+    def __post_init__(self):
+        if self.method not in ("physics", "paper"):
+            raise NlosError(f"method: expected 'physics' or 'paper', got {self.method!r}")
+        if not self.resolution > 0 or not self.speed >= 0:
+            raise NlosError("resolution must be > 0 and speed >= 0")
+
+
+@dataclass
+class EventResult:
+    """The estimate after one sound event (one entry of ``nlosloc-result/1``)."""
+
+    t: float
+    kind: str
+    x: float
+    y: float
+    cov: np.ndarray
+    modes: list = field(default_factory=list)
+    entropy: float = float("nan")
+    observation: EventObservation | None = None
+    log_likelihood: np.ndarray | None = None
+    prior: np.ndarray | None = None
+    posterior: np.ndarray | None = None
+    report: object = None
+
+    def to_json(self) -> dict:
+        """The spec's entry plus our extra keys (readers ignore those they do not know)."""
+        out = {
+            "t": float(self.t),
+            "kind": self.kind,
+            "x": float(self.x),
+            "y": float(self.y),
+            "cov": np.asarray(self.cov, dtype=float).tolist(),
+            "entropy": float(self.entropy),
+            "modes": [
+                {"x": float(m.position[0]), "y": float(m.position[1]), "mass": float(m.mass)}
+                for m in self.modes
+            ],
+        }
+        if self.report is not None and getattr(self.report, "downweighted", False):
+            out["downweighted"] = str(self.report.reason)
+        return out
+
+
+@dataclass
+class LocalizeResult:
+    """All estimates of a session, and the grid they live on."""
+
+    events: list[EventResult]
+    grid: Grid
+    config: LocalizeConfig
+    final_belief: np.ndarray
+
+    def to_json(self) -> dict:
+        """``nlosloc-result/1``."""
+        return {
+            "format": RESULT_FORMAT,
+            "method": self.config.method,
+            "events": [e.to_json() for e in self.events],
+        }
+
+    def write(self, path) -> None:
+        """Write ``nlosloc-result/1`` JSON."""
+        with open(path, "w") as fh:
+            json.dump(self.to_json(), fh, indent=2)
+
+
+def session_grid(session, cfg: LocalizeConfig) -> Grid:
+    """A grid over everything the session saw (scans, robot path) plus a margin."""
+    pts = [session.poses[:, 1:3]]
+    for s in session.scans:
+        pose = session.pose_at(s.t)
+        r = np.where(np.isfinite(s.ranges), s.ranges, np.nan)
+        ang = pose[2] + s.angle_min + s.angle_increment * np.arange(len(r))
+        ok = np.isfinite(r)
+        pts.append(
+            np.column_stack([pose[0] + r[ok] * np.cos(ang[ok]), pose[1] + r[ok] * np.sin(ang[ok])])
+        )
+    p = np.vstack(pts)
+    lo = p.min(axis=0) - cfg.margin
+    hi = p.max(axis=0) + cfg.margin
+    centre = 0.5 * (lo + hi)
+    half = np.minimum(0.5 * (hi - lo), 0.5 * cfg.max_extent)
+    return Grid.covering(np.array([centre - half, centre + half]), cfg.resolution, 0.0)
+
+
+def free_space(session, grid: Grid, cfg: LocalizeConfig) -> np.ndarray:
+    """Cells the target may occupy: not seen occupied by the depth camera, ``(ny, nx)`` bool."""
+    occ = OccupancyGrid(resolution=cfg.resolution)
+    for s in session.scans:
+        occ.update(s, session.pose_at(s.t), session.max_range)
+    if not session.scans:
+        return np.ones(grid.shape, dtype=bool)
+    pts = np.stack(np.meshgrid(grid.xs, grid.ys), axis=-1).reshape(-1, 2)
+    prob = occ.probability_at(pts) if hasattr(occ, "probability_at") else None
+    if prob is None:
+        occupied = occ.occupied_points(0.7)
+        mask = np.ones(grid.shape, dtype=bool)
+        if len(occupied):
+            idx = grid.index_of(occupied)
+            ok = grid.contains(occupied)
+            mask[idx[ok, 1], idx[ok, 0]] = False
+        return mask
+    return prob.reshape(grid.shape) < 0.7
+
+
+def auditory_log_likelihood(
+    obs: EventObservation, grid: Grid, calibration, c: float, cfg: LocalizeConfig
+) -> np.ndarray | None:
+    """The event's auditory log-likelihood over the grid (eq. 9 or the physics model).
+
+    Returns None when the event gives nothing to locate with (no arrival; an
+    NLOS event whose edge was not perceived).
+    """
+    an = obs.analysis
+    if an.first is None:
+        return None
+    xs, ys = grid.xs, grid.ys
+    if obs.kind == "los":
+        return log_direct(
+            xs, ys, obs.origin, an.first.azimuth_map, cfg.sigma_direct, cfg.range_scale
+        )
+    edge = edge_geometry(obs)
+    if edge is None:
+        return None
+    if cfg.method == "physics":
+        later = [(a.onset, a.azimuth_map) for a in an.arrivals[1:]]
+        return log_physics(
+            xs,
+            ys,
+            obs.origin,
+            edge,
+            obs.walls,
+            an.first.onset,
+            later,
+            obs.loss_db,
+            an.band,
+            c,
+            cfg.physics,
+        )
+    # the published method: eq. 9 = diffraction (eqs. 5-6) x reflection (eqs. 7-8)
+    total = np.zeros(grid.shape)
+    if obs.loss_db is not None:
+        nlos = float(calibration.angle(obs.loss_db))
+        sigma = max(cfg.sigma_diffraction, float(calibration.angle_std(obs.loss_db, 3.0)))
+        total += log_diffraction(
+            xs, ys, obs.origin, edge.point, edge.side, nlos, sigma, cfg.range_scale
+        )
+    later = an.strongest_later()
+    if later is not None:
+        i = an.arrivals.index(later) - 1
+        r = obs.reflections[i]
+        if r.matched:
+            total += log_reflection(
+                xs,
+                ys,
+                obs.origin,
+                r.point,
+                r.wall_orientation,
+                cfg.sigma_reflection,
+                cfg.range_scale,
+            )
+    return total
+
+
+def localize(
+    session, cfg: LocalizeConfig | None = None, calibration=None, keep_beliefs=False, progress=None
+) -> LocalizeResult:
+    """Localize the target through a session.
+
+    Parameters
+    ----------
+    session : nlosloc.io.Session
+    cfg : LocalizeConfig, optional
+    calibration : Calibration, optional
+        Loss-to-angle map for the paper method (default: the built-in one).
+    keep_beliefs : bool
+        Keep each event's prior, likelihood and posterior (for figures).
+    progress : callable, optional
+
+    Returns
+    -------
+    LocalizeResult
+    """
+    cfg = cfg or LocalizeConfig()
+    if calibration is None and cfg.method == "paper":
+        from nlosloc.likelihood.calibration import default_calibration
+
+        calibration = default_calibration()
+    observations = observe_session(session, cfg.observe)
+    grid = session_grid(session, cfg)
+    free = free_space(session, grid, cfg)
+    filt = GridFilter(grid, speed=cfg.speed, free=free)
+    p_detect = session.p_detect if session.p_detect is not None else cfg.p_detect
+    # one timeline of camera frames and sound events
+    items = [(s.t, 0, s) for s in session.scans if s.detections is not None]
+    items += [(o.t, 1, o) for o in observations]
+    items.sort(key=lambda x: (x[0], x[1]))
+    results = []
+    for done, (t, kind, item) in enumerate(items, start=1):
+        # eq. 1: the belief moves on to the observation's time
+        filt.predict(t)
+        if kind == 0:
+            # eq. 4: detection / no-detection
+            loglik = log_camera(
+                item,
+                session.pose_at(t),
+                session.max_range,
+                p_detect,
+                grid.xs,
+                grid.ys,
+                cfg.detection_sigma,
+            )
+            if loglik is not None:
+                filt.update_log(loglik)
+            continue
+        prior = filt.belief.copy() if keep_beliefs else None
+        # eq. 9 (or the physics model): the event's auditory likelihood
+        loglik = auditory_log_likelihood(item, grid, calibration, session.speed_of_sound, cfg)
+        report = filt.update_log(loglik) if loglik is not None else None
+        est = filt.estimate()
+        results.append(
+            EventResult(
+                t=item.t,
+                kind=item.kind,
+                x=float(est.mean[0]),
+                y=float(est.mean[1]),
+                cov=est.cov,
+                modes=list(est.modes),
+                entropy=float(est.entropy),
+                observation=item,
+                log_likelihood=loglik if keep_beliefs else None,
+                prior=prior,
+                posterior=filt.belief.copy() if keep_beliefs else None,
+                report=report,
+            )
+        )
+        if progress:
+            progress(done, len(items))
+    return LocalizeResult(results, grid, cfg, filt.belief.copy())
