@@ -230,7 +230,7 @@ def _cmd_demo(args) -> int:
     from rich.progress import track
     from rich.table import Table
 
-    from nlosloc.localize import LocalizeConfig, localize
+    from nlosloc.localize import LocalizeConfig, errors_against_truth, localize
     from nlosloc.plot import save_localization_figures
     from nlosloc.world import nlos_angle
 
@@ -252,7 +252,7 @@ def _cmd_demo(args) -> int:
         kinds = ""
         for method in ("physics", "paper"):
             res = localize(sim.session, LocalizeConfig(method=method), keep_beliefs=True)
-            e = [np.hypot(r.x - truth[i, 1], r.y - truth[i, 2]) for i, r in enumerate(res.events)]
+            e = errors_against_truth(res, truth)
             errs[method] = e
             finals[method].append(e[-1] if e else np.nan)
             kinds = " ".join(r.kind for r in res.events)

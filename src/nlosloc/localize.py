@@ -138,6 +138,23 @@ class LocalizeResult:
             json.dump(self.to_json(), fh, indent=2)
 
 
+def errors_against_truth(result: LocalizeResult, truth: np.ndarray, window: float = 0.1):
+    """Distance of each event's estimate from the truth it belongs to, m.
+
+    An event (timed at its first arrival) belongs to the last truth row
+    emitted at most ``window`` s before it; an event with none gets NaN.
+    """
+    out = []
+    for e in result.events:
+        i = np.flatnonzero((truth[:, 0] <= e.t) & (truth[:, 0] >= e.t - window))
+        out.append(
+            float(np.hypot(e.x - truth[i[-1], 1], e.y - truth[i[-1], 2]))
+            if len(i)
+            else float("nan")
+        )
+    return out
+
+
 def session_grid(session, cfg: LocalizeConfig) -> Grid:
     """A grid over everything the session saw (scans, robot path) plus a margin."""
     pts = [session.poses[:, 1:3]]
@@ -164,17 +181,13 @@ def free_space(session, grid: Grid, cfg: LocalizeConfig) -> np.ndarray:
         occ.update(s, session.pose_at(s.t), session.max_range)
     if not session.scans:
         return np.ones(grid.shape, dtype=bool)
-    pts = np.stack(np.meshgrid(grid.xs, grid.ys), axis=-1).reshape(-1, 2)
-    prob = occ.probability_at(pts) if hasattr(occ, "probability_at") else None
-    if prob is None:
-        occupied = occ.occupied_points(0.7)
-        mask = np.ones(grid.shape, dtype=bool)
-        if len(occupied):
-            idx = grid.index_of(occupied)
-            ok = grid.contains(occupied)
-            mask[idx[ok, 1], idx[ok, 0]] = False
-        return mask
-    return prob.reshape(grid.shape) < 0.7
+    mask = np.ones(grid.shape, dtype=bool)
+    occupied = occ.occupied_points(0.7)
+    if len(occupied):
+        inside = grid.contains(occupied)
+        iy, ix = grid.index_of(occupied[inside])
+        mask[iy, ix] = False
+    return mask
 
 
 def auditory_log_likelihood(

@@ -26,12 +26,17 @@ class EventConfig:
     ----------
     window : float
         Power smoothing window, s.
-    preemphasis : float
-        The detector looks at y[n] = x[n] - a x[n-1] (a first-order high-pass that
-        whitens the usual 1/f ambient noise and favours the click's sharp onset).
+    highpass : float
+        The detector looks at the audio high-passed at this frequency (Hz;
+        2nd-order Butterworth; 0 for none): ambient noise is mostly below a few
+        hundred hertz (1/f), and its slow power swings would otherwise look
+        like events; clicks and voices carry their onsets above it.
     tail_margin_db : float
-        The threshold is also at least this far above the largest smoothed noise
-        power seen in the quietest half of the blocks (a data-driven tail).
+        The threshold is also at least this far above the typical peak of the
+        smoothed power within a quiet block (the median over the quietest half
+        of the blocks of each block's largest value over the floor): a
+        data-driven tail that heavy-tailed or coloured noise raises by itself,
+        and that the few blocks holding events cannot move.
     block : float
         Block length for the noise-floor statistics, s.
     floor_span : float
@@ -51,8 +56,8 @@ class EventConfig:
     """
 
     window: float = 0.5e-3
-    preemphasis: float = 0.97
-    tail_margin_db: float = 1.5
+    highpass: float = 300.0
+    tail_margin_db: float = 3.0
     block: float = 0.02
     floor_span: float = 1.0
     floor_quantile: float = 0.25
@@ -88,7 +93,7 @@ class SoundEvent:
     threshold: float
 
 
-def smoothed_power(audio: np.ndarray, fs: float, window: float, preemphasis: float = 0.0):
+def smoothed_power(audio: np.ndarray, fs: float, window: float, highpass: float = 0.0):
     """Mean power per channel, smoothed with a centred moving average.
 
     Parameters
@@ -98,8 +103,8 @@ def smoothed_power(audio: np.ndarray, fs: float, window: float, preemphasis: flo
         Hz.
     window : float
         s.
-    preemphasis : float
-        Coefficient a of y[n] = x[n] - a x[n-1] applied first (0: none).
+    highpass : float
+        Cut-off of a 2nd-order Butterworth high-pass applied first, Hz (0: none).
 
     Returns
     -------
@@ -107,8 +112,10 @@ def smoothed_power(audio: np.ndarray, fs: float, window: float, preemphasis: flo
         ``(n_samples,)`` power.
     """
     x = np.asarray(audio, dtype=float)
-    if preemphasis:
-        x = np.concatenate([x[:1], x[1:] - preemphasis * x[:-1]], axis=0)
+    if highpass > 0:
+        from scipy.signal import butter, sosfilt
+
+        x = sosfilt(butter(2, highpass, "highpass", fs=fs, output="sos"), x, axis=0)
     p = np.mean(x**2, axis=1)
     w = max(int(round(window * fs)), 1)
     return ndimage.uniform_filter1d(p, w, mode="nearest")
@@ -141,7 +148,11 @@ def noise_floor(power: np.ndarray, fs: float, cfg: EventConfig):
     k = max(stats.gamma.isf(cfg.false_alarm, nu / 2, scale=2 / nu), 10 ** (cfg.min_rise_db / 10))
     # the largest excursion of the quiet blocks above their own floor, with a margin
     quiet_floor = np.repeat(floor_b[med <= np.median(med)], quiet.shape[1]).reshape(quiet.shape)
-    tail = float(np.max(quiet / np.maximum(quiet_floor, 1e-300))) if quiet.size else 0.0
+    tail = (
+        float(np.median(np.max(quiet / np.maximum(quiet_floor, 1e-300), axis=1)))
+        if quiet.size
+        else 0.0
+    )
     k = max(k, tail * 10 ** (cfg.tail_margin_db / 10))
     centres = (np.arange(nb) + 0.5) * b
     floor = np.interp(np.arange(len(power)), centres, floor_b)
@@ -165,7 +176,7 @@ def detect_events(audio: np.ndarray, fs: float, cfg: EventConfig | None = None) 
         In time order.
     """
     cfg = cfg or EventConfig()
-    power = smoothed_power(audio, fs, cfg.window, cfg.preemphasis)
+    power = smoothed_power(audio, fs, cfg.window, cfg.highpass)
     floor, thr, _ = noise_floor(power, fs, cfg)
     above = power > thr
     quiet_n = max(int(cfg.quiet * fs), 1)

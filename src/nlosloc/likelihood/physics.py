@@ -16,8 +16,9 @@ came by) and each perceived wall w (A'_w the array mirrored in it):
   path explains (the strongest later arrival is not always the specular);
 * the measured diffraction loss (eq. 5, band average) is compared with what
   BTM predicts for the cell: M_r - M_d = loss_BTM(psi, L) - 20 log10(L_r / L_d)
-  (the reflection taken lossless, as in the paper), with
-  loss_BTM = -20 log10(|H_BTM| (r_S + r_R)) averaged over the band.
+  - K(x), with loss_BTM = -20 log10(|H_BTM| (r_S + r_R)) averaged over the band
+  and K the knife-edge weakening of the reflection when its last leg passes
+  near the same edge (the reflection otherwise taken lossless, as in the paper).
 
 Deep in the shadow the time difference barely changes along the reflection
 ray; the loss cue and a second viewpoint (the robot moving) carry the range.
@@ -52,7 +53,7 @@ class PhysicsConfig:
     floor : float
         Likelihood of cells no observation supports (keeps the belief alive).
     unexplained : float
-        Likelihood factor for a later arrival that no predicted path explains.
+        Likelihood of a cell from which no predicted path explains any later arrival.
     wall_margin : float
         Metres beyond a perceived wall's ends that still reflect (walls are
         seen only in part).
@@ -64,7 +65,7 @@ class PhysicsConfig:
     sigma_azimuth: float = np.deg2rad(2.0)
     sigma_loss: float = 3.0
     floor: float = 1e-4
-    unexplained: float = 0.05
+    unexplained: float = 1e-3
     wall_margin: float = 0.5
     range_scale: float = 6.0
 
@@ -145,6 +146,85 @@ def tabulated_loss(psi, r_s, r_r, wedge_angle: float, theta_r: float, band, c: f
     return interp(pts)
 
 
+def _knife_edge_db(px, py, X, Y, edge: EdgeGeometry, freqs, c: float, mask):
+    """How much the edge weakens a reflection whose last leg passes near it, dB (>= 0).
+
+    The leg from the reflection point P to the cell x passes the edge E with a
+    path excess Delta = |P - E| + |E - x| - |P - x|; the Fresnel knife-edge
+    parameter is nu = +-sqrt(4 Delta / lambda) (positive when the wall blocks
+    the leg). The reflected wave keeps |F(nu)| of its amplitude, with
+    F(nu) = (1 + j)/2 [(1/2 - C(nu)) - j (1/2 - S(nu))] (C, S the Fresnel
+    integrals): 1 well clear of the edge, 1/2 grazing it, 0 deep behind.
+    Averaged in dB over ``freqs``. Only cells in ``mask`` are computed.
+    """
+    from scipy.special import fresnel
+
+    out = np.zeros(X.shape)
+    if not mask.any():
+        return out
+    P = np.stack([px[mask], py[mask]], axis=-1)
+    x = np.stack([X[mask], Y[mask]], axis=-1)
+    E = edge.point
+    leg = x - P
+    delta = np.hypot(*(E - P).T) + np.hypot(*(x - E).T) - np.hypot(*leg.T)
+    # the wall from E along u crosses the leg's line when it heads toward it
+    d_e = leg[:, 0] * (E[1] - P[:, 1]) - leg[:, 1] * (E[0] - P[:, 0])
+    d_u = leg[:, 0] * edge.solid_direction[1] - leg[:, 1] * edge.solid_direction[0]
+    sign = np.where(np.sign(d_e) == np.sign(d_u), -1.0, 1.0)
+    db = np.zeros(len(P))
+    for f in freqs:
+        nu = sign * np.sqrt(np.maximum(4.0 * delta * f / c, 0.0))
+        s_, c_ = fresnel(nu)
+        amp = np.abs(0.5 * (1 + 1j) * ((0.5 - c_) - 1j * (0.5 - s_)))
+        db += -20.0 * np.log10(np.maximum(amp, 1e-6))
+    out[mask] = db / len(freqs)
+    return out
+
+
+def _wall_paths(w, A, E, X, Y, r_s, l_d, hidden, edge, freqs, c, cfg):
+    """The paths that reflect once off wall ``w``, predicted for every cell.
+
+    Each entry is (delay after the diffraction, direction of arrival, valid,
+    (L_r, knife-edge dB) for the specular path, else None):
+
+    * specular x -> w -> A: through the array mirrored in the wall;
+    * wall then edge, x -> w -> E -> A: through the cell mirrored in the wall,
+      arriving from the edge's direction.
+
+    An edge-then-wall path x -> E -> w -> A is left out: its delay after the
+    diffraction and its direction are the same from every cell, so it says
+    nothing of where the target is.
+    """
+    n = w.normal
+    out = []
+
+    def crossing(px0, py0, qx, qy):
+        """Where segments p -> q cross the wall's line, and whether on the wall."""
+        dx, dy = qx - px0, qy - py0
+        den = n[0] * dx + n[1] * dy
+        with np.errstate(divide="ignore", invalid="ignore"):
+            tau = (n @ w.p0 - (n[0] * px0 + n[1] * py0)) / den
+        hx, hy = px0 + tau * dx, py0 + tau * dy
+        u = (hx - w.p0[0]) * w.direction[0] + (hy - w.p0[1]) * w.direction[1]
+        ok = (tau > 0) & (tau < 1) & (u > -cfg.wall_margin) & (u < w.length + cfg.wall_margin)
+        return hx, hy, ok
+
+    # specular: x -> A' (A mirrored) crosses the wall at P
+    a_img = A - 2.0 * ((A - w.p0) @ n) * n
+    px, py, valid = crossing(X, Y, a_img[0], a_img[1])
+    l_r = np.hypot(a_img[0] - X, a_img[1] - Y)
+    az = np.arctan2(py - A[1], px - A[0])
+    knife = _knife_edge_db(px, py, X, Y, edge, freqs, c, valid & hidden)
+    out.append(((l_r - l_d) / c, az, valid, (l_r, knife)))
+    # wall then edge: x' (x mirrored) -> E crosses the wall
+    side = (X - w.p0[0]) * n[0] + (Y - w.p0[1]) * n[1]
+    xi, yi = X - 2 * side * n[0], Y - 2 * side * n[1]
+    _, _, ok2 = crossing(xi, yi, np.full(X.shape, E[0]), np.full(X.shape, E[1]))
+    l_rd = np.hypot(E[0] - xi, E[1] - yi)
+    out.append(((l_rd - r_s) / c, float(np.arctan2(*(E - A)[::-1])), ok2 & (side > 0), None))
+    return out
+
+
 def log_physics(
     xs,
     ys,
@@ -198,40 +278,40 @@ def log_physics(
     hidden = (psi > 0) & (psi < psi_max) & (r_s > 0.05)
     l_d = r_s + r_r
 
+    freqs = np.linspace(band[0], band[1], 8)
+    paths = [_wall_paths(w, A, E, X, Y, r_s, l_d, hidden, edge, freqs, c, cfg) for w in walls]
+    # the later arrivals are assigned to predicted paths by geometric consistency: the best
+    # (arrival, path) match counts, with a floor when no path explains any arrival (the
+    # strongest later arrival need not be the specular one)
     refl = np.full(X.shape, cfg.unexplained)
     best_lr = np.full(X.shape, np.nan)
-    for w in walls:
-        n = w.normal
-        a_img = A - 2.0 * ((A - w.p0) @ n) * n
-        dxa = a_img[0] - X
-        dya = a_img[1] - Y
-        den = n[0] * dxa + n[1] * dya
-        with np.errstate(divide="ignore", invalid="ignore"):
-            tau = (n @ w.p0 - (n[0] * X + n[1] * Y)) / den
-        px, py = X + tau * dxa, Y + tau * dya
-        u = (px - w.p0[0]) * w.direction[0] + (py - w.p0[1]) * w.direction[1]
-        valid = (tau > 0) & (tau < 1) & (u > -cfg.wall_margin) & (u < w.length + cfg.wall_margin)
-        l_r = np.hypot(dxa, dya)
-        az = np.arctan2(py - A[1], px - A[0])
-        for onset, az_meas in later:
-            dt_pred = (l_r - l_d) / c
-            s = np.exp(
-                -0.5 * ((onset - first_onset - dt_pred) / cfg.sigma_time) ** 2
-                - 0.5 * (np.angle(np.exp(1j * (az - az_meas))) / cfg.sigma_azimuth) ** 2
-            )
-            s = np.where(valid, s, 0.0)
-            better = s > refl
-            best_lr = np.where(better, l_r, best_lr)
-            refl = np.maximum(refl, s)
+    best_knife = np.zeros(X.shape)
+    for onset, az_meas in later:
+        dt = onset - first_onset
+        for wp in paths:
+            for dt_pred, az_pred, valid, spec in wp:
+                s = np.exp(
+                    -0.5 * ((dt - dt_pred) / cfg.sigma_time) ** 2
+                    - 0.5 * (np.angle(np.exp(1j * (az_pred - az_meas))) / cfg.sigma_azimuth) ** 2
+                )
+                s = np.where(valid, s, 0.0)
+                better = s > refl
+                refl = np.maximum(refl, s)
+                if spec is not None:
+                    # the specular path gives the loss its spreading (and knife-edge) terms
+                    best_lr = np.where(better, spec[0], best_lr)
+                    best_knife = np.where(better, spec[1], best_knife)
 
     like = refl * np.exp(-0.5 * (r_s / cfg.range_scale) ** 2)
     if loss_db is not None:
         have = np.isfinite(best_lr) & hidden
         pred = np.full(X.shape, np.nan)
         if have.any():
-            pred[have] = tabulated_loss(
-                psi[have], r_s[have], r_r, edge.wedge_angle, theta_r, band, c
-            ) - 20 * np.log10(best_lr[have] / l_d[have])
+            pred[have] = (
+                tabulated_loss(psi[have], r_s[have], r_r, edge.wedge_angle, theta_r, band, c)
+                - 20 * np.log10(best_lr[have] / l_d[have])
+                - best_knife[have]
+            )
         loss_term = np.where(have, np.exp(-0.5 * ((loss_db - pred) / cfg.sigma_loss) ** 2), 1.0)
         like = like * loss_term
     like = np.where(hidden, like, 0.0)

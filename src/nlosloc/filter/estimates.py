@@ -1,0 +1,242 @@
+"""Point estimates of a grid belief: MAP cell, mean and covariance, modes, entropy.
+
+Moments treat each cell's mass as sitting at the cell's centre (the discrete
+distribution the filter holds); a belief uniform within each cell would add
+``resolution^2 / 12`` to each variance.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import ndimage, special
+
+from nlosloc.filter._validate import FilterError, as_belief, as_number
+from nlosloc.filter.grid import Grid
+
+
+def _prepare(belief, grid) -> tuple[np.ndarray, Grid]:
+    if not isinstance(grid, Grid):
+        raise FilterError(f"grid: expected a Grid, got {type(grid).__name__}")
+    b = as_belief(belief, grid.shape)
+    b = b / b.max()
+    return b / b.sum(), grid
+
+
+def map_estimate(belief, grid: Grid) -> np.ndarray:
+    """Centre of the most probable cell (the MAP estimate on the grid).
+
+    Parameters
+    ----------
+    belief : (ny, nx) array_like
+        On ``grid``; need not be normalised.
+    grid : Grid
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(2,)`` ``[x, y]``, metres (the first such cell in row-major order
+        on a tie).
+    """
+    b, g = _prepare(belief, grid)
+    iy, ix = np.unravel_index(int(np.argmax(b)), g.shape)
+    return np.array([g.xs[ix], g.ys[iy]])
+
+
+def _moments(w: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Mean ``(2,)`` and covariance ``(2, 2)`` of unit mass ``w`` on the centres."""
+    px, py = w.sum(axis=0), w.sum(axis=1)
+    # mu = sum_x p(x) x
+    mx, my = px @ xs, py @ ys
+    dx, dy = xs - mx, ys - my
+    # Sigma = sum_x p(x) (x - mu)(x - mu)^T
+    sxx, syy = px @ dx**2, py @ dy**2
+    sxy = dy @ w @ dx
+    return np.array([mx, my]), np.array([[sxx, sxy], [sxy, syy]])
+
+
+def mean_cov(belief, grid: Grid) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and covariance of the belief.
+
+    Parameters
+    ----------
+    belief : (ny, nx) array_like
+        On ``grid``; need not be normalised.
+    grid : Grid
+
+    Returns
+    -------
+    mean : numpy.ndarray
+        ``(2,)`` ``[x, y]``, metres: ``mu = sum_x p(x) x``.
+    cov : numpy.ndarray
+        ``(2, 2)``, m^2: ``sum_x p(x) (x - mu)(x - mu)^T``, cell centres as
+        point masses.
+    """
+    b, g = _prepare(belief, grid)
+    return _moments(b, g.xs, g.ys)
+
+
+def entropy(belief, *, base: float = math.e) -> float:
+    """Shannon entropy of the belief over its cells.
+
+    ``H = -sum_x p(x) log p(x)`` with ``0 log 0 = 0``; nats by default, bits
+    with ``base=2``. It is the entropy of the cell index, ``log N`` for the
+    uniform belief over ``N`` cells; the differential entropy of the
+    piecewise-uniform density is ``H + log(cell area)``.
+
+    Parameters
+    ----------
+    belief : (ny, nx) array_like
+        Need not be normalised.
+    base : float
+        Of the logarithm, > 1.
+
+    Returns
+    -------
+    float
+        Nats (or units of ``base``), >= 0.
+    """
+    b = as_belief(belief)
+    b = b / b.max()
+    p = b / b.sum()
+    base = as_number(base, "base", lo=1.0, allow_lo=False)
+    # H = -sum p log p (entr(p) = -p log p, 0 at p = 0)
+    h = float(special.entr(p).sum())
+    return max(h, 0.0) / math.log(base)
+
+
+@dataclass(frozen=True)
+class Mode:
+    """One mode of a belief: a basin of attraction of its smoothed density.
+
+    Attributes
+    ----------
+    position : numpy.ndarray
+        ``(2,)`` centre of the basin's peak cell, metres.
+    mass : float
+        Probability of the basin, in ``(0, 1]``.
+    mean : numpy.ndarray
+        ``(2,)`` mean of the belief within the basin, metres.
+    cov : numpy.ndarray
+        ``(2, 2)`` covariance within the basin, m^2.
+    index : tuple of int
+        ``(iy, ix)`` of the peak cell.
+    """
+
+    position: np.ndarray
+    mass: float
+    mean: np.ndarray
+    cov: np.ndarray
+    index: tuple[int, int]
+
+
+def modes(
+    belief,
+    grid: Grid,
+    min_mass: float = 0.05,
+    *,
+    smoothing: float | None = None,
+    max_modes: int | None = None,
+) -> list[Mode]:
+    """The modes of a belief with their masses, sorted by mass.
+
+    The belief is smoothed lightly (a Gaussian of ``smoothing`` metres, so
+    that cell-scale ripples do not count as modes), and every cell is sent
+    up the steepest ascent of the smoothed density among its 8 neighbours to
+    a local maximum (a discrete watershed, Vincent & Soille, IEEE PAMI 13(6),
+    1991). Each maximum's basin is one mode; its mass, mean and covariance
+    are those of the *unsmoothed* belief over the basin. Values below 2^-k of
+    the peak (k ~ 47 for a 160 x 160 grid) are treated as equal, and ties are
+    broken by cell order, so flat regions (the floor) form plateaus, not
+    thousands of spurious peaks.
+
+    Parameters
+    ----------
+    belief : (ny, nx) array_like
+        On ``grid``; need not be normalised.
+    grid : Grid
+    min_mass : float
+        Smallest basin mass reported, in ``[0, 1]``.
+    smoothing : float, optional
+        Standard deviation of the smoothing, metres (default one cell; 0 for
+        none).
+    max_modes : int, optional
+        Report at most this many.
+
+    Returns
+    -------
+    list of Mode
+        Heaviest first; empty when no basin reaches ``min_mass``.
+    """
+    b, g = _prepare(belief, grid)
+    min_mass = as_number(min_mass, "min_mass", hi=1.0 + 1e-12)
+    sm = g.resolution if smoothing is None else as_number(smoothing, "smoothing")
+    s = ndimage.gaussian_filter(b, sm / g.resolution, mode="constant") if sm > 0 else b
+    ny, nx = g.shape
+    n = ny * nx
+    # a strict order: quantised height first, then the earlier cell
+    bits = 62 - max(int(math.ceil(math.log2(n + 1))), 1)
+    key = np.round(s / s.max() * float(2**bits)).astype(np.int64) * (n + 1)
+    key += n - np.arange(n, dtype=np.int64).reshape(ny, nx)
+    padded = np.full((ny + 2, nx + 2), -1, dtype=np.int64)
+    padded[1:-1, 1:-1] = key
+    # steepest ascent among the 8 neighbours and the cell itself
+    best = key.copy()
+    up = np.zeros((ny, nx), dtype=np.int64)  # flat offset to the best neighbour
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            if dy == dx == 0:
+                continue
+            nb = padded[1 + dy : 1 + dy + ny, 1 + dx : 1 + dx + nx]
+            higher = nb > best
+            best = np.where(higher, nb, best)
+            up[higher] = dy * nx + dx
+    ptr = np.arange(n, dtype=np.int64) + up.ravel()
+    # pointer jumping to the root of every ascent path
+    while True:
+        nxt = ptr[ptr]
+        if np.array_equal(nxt, ptr):
+            break
+        ptr = nxt
+    roots = np.flatnonzero(ptr == np.arange(n))
+    lut = np.empty(n, dtype=np.int64)
+    lut[roots] = np.arange(len(roots))
+    label = lut[ptr]
+    # per basin: mass and moments about the root cell (for precision)
+    w = b.ravel()
+    ry, rx = np.divmod(roots, nx)
+    iy, ix = np.divmod(np.arange(n), nx)
+    dx = (ix - rx[label]) * g.resolution
+    dy = (iy - ry[label]) * g.resolution
+    k = len(roots)
+    mass = np.bincount(label, weights=w, minlength=k)
+    order = [j for j in np.argsort(-mass, kind="stable") if mass[j] >= min_mass and mass[j] > 0]
+    if max_modes is not None:
+        order = order[: int(max_modes)]
+    if not order:
+        return []
+    sums = {
+        name: np.bincount(label, weights=w * v, minlength=k)
+        for name, v in (("x", dx), ("y", dy), ("xx", dx * dx), ("xy", dx * dy), ("yy", dy * dy))
+    }
+    out = []
+    for j in order:
+        m = mass[j]
+        # mu = E[d] + root; Sigma = E[d d^T] - E[d] E[d]^T
+        ex, ey = sums["x"][j] / m, sums["y"][j] / m
+        sxx = sums["xx"][j] / m - ex * ex
+        sxy = sums["xy"][j] / m - ex * ey
+        syy = sums["yy"][j] / m - ey * ey
+        pos = np.array([g.xs[rx[j]], g.ys[ry[j]]])
+        out.append(
+            Mode(
+                position=pos,
+                mass=float(m),
+                mean=pos + np.array([ex, ey]),
+                cov=np.array([[sxx, sxy], [sxy, syy]]),
+                index=(int(ry[j]), int(rx[j])),
+            )
+        )
+    return out
