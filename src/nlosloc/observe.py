@@ -172,7 +172,8 @@ def _observe_event(session, an: EventAnalysis, grid, latest, scans, cfg: Observe
         scan_edges = occluding_edges(
             latest, pose_s, segs, max_range=session.max_range, range_noise=cfg.range_noise
         )
-        walls = list(segs) + list(map_walls)
+        # the map's walls, and the scan's segments the map does not already hold
+        walls = list(segs) + [w for w in map_walls if not _held(w, segs)]
         edges = list(scan_edges) + list(map_edges)
     dets = _detections_near(session, scans, an.t, cfg.detection_window)
 
@@ -234,6 +235,21 @@ def _observe_event(session, an: EventAnalysis, grid, latest, scans, cfg: Observe
         spreading_max_db=spread,
         detections=dets,
     )
+
+
+def _held(wall, segments, tol: float = 0.05) -> bool:
+    """Whether ``wall`` lies along one of ``segments`` (same line within ``tol`` m, overlapping)."""
+    for s in segments:
+        if (
+            abs(float(s.normal @ (wall.p0 - s.p0))) > tol
+            or abs(float(s.normal @ (wall.p1 - s.p0))) > tol
+        ):
+            continue
+        u0 = float((wall.p0 - s.p0) @ s.direction)
+        u1 = float((wall.p1 - s.p0) @ s.direction)
+        if max(u0, u1) > 0 and min(u0, u1) < s.length:
+            return True
+    return False
 
 
 def _detections_near(session, scans, t: float, window: float) -> np.ndarray:

@@ -474,6 +474,7 @@ def extract_arrivals(
             if held >= 0.75 and nxt.max() > coh_floor:
                 candidates.append((times[k], az))
     arrivals: list[Arrival] = []
+    cache: dict = {}
     fl = int(round(cfg.frame * fs))
     vertical_aperture = np.ptp(mics[:, 2]) > 0.01
     for tc, az in candidates:
@@ -487,7 +488,7 @@ def extract_arrivals(
         )
         if tail and not vertical_aperture:
             continue
-        arr = _measure(seg, fs, mics, c, band, noise, az, tc, fl, cfg)
+        arr = _measure(seg, fs, mics, c, band, noise, az, tc, fl, cfg, cache)
         if arr is None:
             continue
         arr.onset += t0 + a / fs
@@ -506,8 +507,26 @@ def extract_arrivals(
     return arrivals, (times + t0 + a / fs, grid, srp, power)
 
 
-def _measure(seg, fs, mics, c, band, noise, az, tc, fl, cfg: ArrivalConfig):
+def _steering_cached(cache: dict, mics, c, freqs, azimuth, elevation):
+    """Steering matrix (D, M, F) of a direction set at a set of bins, computed once per event."""
+    key = (len(freqs), float(freqs[0]), float(freqs[-1]), np.size(azimuth), np.size(elevation))
+    if key not in cache:
+        u = unit_vectors(azimuth, elevation).reshape(-1, 3)
+        tau = (u @ mics.T) / c
+        cache[key] = np.exp(-2j * np.pi * freqs[None, None, :] * tau[:, :, None])
+    return cache[key]
+
+
+def _srp_with(steer: np.ndarray, Xw: np.ndarray) -> np.ndarray:
+    """SRP-PHAT with a precomputed steering matrix (see :func:`srp_phat`)."""
+    y = np.einsum("dmf,mf->df", steer, Xw)
+    m, nf = Xw.shape
+    return (np.abs(y) ** 2).sum(axis=1) / max(m * m * nf, 1)
+
+
+def _measure(seg, fs, mics, c, band, noise, az, tc, fl, cfg: ArrivalConfig, cache=None):
     """Onset, refined direction, level and spectrum of one candidate arrival."""
+    cache = {} if cache is None else cache
     n = seg.shape[0]
     # onset: AIC on the beam toward the candidate over [window start - 1.5 frames, + 1 frame]
     lo = max(int(round(tc * fs)) - int(1.5 * fl), 0)
@@ -531,10 +550,11 @@ def _measure(seg, fs, mics, c, band, noise, az, tc, fl, cfg: ArrivalConfig):
         # azimuth x elevation; the azimuth profile is the best over elevation
         els = np.deg2rad(np.arange(-70.0, 71.0, 5.0))
         az2, el2 = np.meshgrid(grid, els)
-        pm = srp_phat(Xw, f, mics, c, az2.ravel(), el2.ravel()).reshape(len(els), len(grid))
+        steer = _steering_cached(cache, mics, c, f, az2.ravel(), el2.ravel())
+        pm = _srp_with(steer, Xw).reshape(len(els), len(grid))
         p = pm.max(axis=0)
     else:
-        p = srp_phat(Xw, f, mics, c, grid)
+        p = _srp_with(_steering_cached(cache, mics, c, f, grid, 0.0), Xw)
     peaks = local_peaks(p, grid, min_rel=0.5, min_sep=cfg.same_direction)
     az1 = min(peaks, key=lambda q: abs(np.angle(np.exp(1j * (q[0] - az)))))[0]
     el = None

@@ -111,35 +111,41 @@ def receiver_angle(origin, edge: EdgeGeometry) -> tuple[float, float]:
     return theta_r, max(theta_r - np.pi, 1e-3)
 
 
-@lru_cache(maxsize=32)
-def _loss_table(wedge_angle: float, theta_r: float, band: tuple, c: float):
-    """BTM loss (dB, band average) over NLOS angle and distance parameter L."""
+@lru_cache(maxsize=16)
+def _loss_table(wedge_angle: float, theta_r: float, c: float):
+    """BTM loss (dB) over NLOS angle, distance parameter L and frequency (250 Hz steps)."""
     psi_max = max(theta_r - np.pi, 2e-3)
     psis = np.linspace(1e-3, psi_max - 1e-3, 30)
     ells = np.geomspace(0.2, 6.0, 5)
-    freqs = np.linspace(band[0], band[1], 16)
-    table = np.empty((len(psis), len(ells)))
+    freqs = np.arange(250.0, 20001.0, 250.0)
+    table = np.empty((len(psis), len(ells), len(freqs)))
     for j, ell in enumerate(ells):
         r = 2.0 * ell  # r_s = r_r = 2 L gives L = r_s r_r / (r_s + r_r)
         for i, psi in enumerate(psis):
             g = WedgeGeometry(r, theta_r - np.pi - psi, r, theta_r, 0.0, wedge_angle)
             h = btm_transfer_function(g, freqs, c, duration=0.01, step=5e-6)
-            table[i, j] = float(np.mean(-20 * np.log10(np.abs(h) * 2 * r)))
-    return RegularGridInterpolator((psis, np.log(ells)), table, bounds_error=False, fill_value=None)
+            table[i, j] = -20 * np.log10(np.abs(h) * 2 * r)
+    return psis, ells, freqs, table
 
 
 def tabulated_loss(psi, r_s, r_r, wedge_angle: float, theta_r: float, band, c: float):
     """BTM diffraction loss relative to free field over the same path, dB (band average).
 
-    Interpolated in a cached table over the NLOS angle ``psi`` and the distance
+    Interpolated in a table over the NLOS angle ``psi`` and the distance
     parameter L = r_s r_r / (r_s + r_r) (on which the loss depends, far from the
-    edge, through kL).
+    edge, through kL), averaged over the table's frequencies within ``band``.
+    The table (BTM, cached per wedge and receiver angle to 5 degrees) does not
+    depend on the band, so every event's own band reuses it.
     """
-    key_band = (round(float(band[0]), -1), round(float(band[1]), -1))
-    # the table is cached per wedge, receiver angle (to 5 degrees) and band (to 10 Hz)
     step = np.deg2rad(5.0)
-    interp = _loss_table(
-        round(float(wedge_angle), 6), round(float(theta_r) / step) * step, key_band, float(c)
+    psis, ells, freqs, table = _loss_table(
+        round(float(wedge_angle), 6), round(float(theta_r) / step) * step, float(c)
+    )
+    sel = (freqs >= band[0]) & (freqs <= band[1])
+    if not sel.any():
+        sel = np.abs(freqs - 0.5 * (band[0] + band[1])) == np.min(np.abs(freqs - np.mean(band)))
+    interp = RegularGridInterpolator(
+        (psis, np.log(ells)), table[:, :, sel].mean(axis=2), bounds_error=False, fill_value=None
     )
     ell = np.asarray(r_s) * r_r / (np.asarray(r_s) + r_r)
     pts = np.stack([np.broadcast_to(psi, ell.shape), np.log(np.maximum(ell, 1e-3))], axis=-1)
@@ -171,13 +177,20 @@ def _knife_edge_db(px, py, X, Y, edge: EdgeGeometry, freqs, c: float, mask):
     d_e = leg[:, 0] * (E[1] - P[:, 1]) - leg[:, 1] * (E[0] - P[:, 0])
     d_u = leg[:, 0] * edge.solid_direction[1] - leg[:, 1] * edge.solid_direction[0]
     sign = np.where(np.sign(d_e) == np.sign(d_u), -1.0, 1.0)
-    db = np.zeros(len(P))
-    for f in freqs:
-        nu = sign * np.sqrt(np.maximum(4.0 * delta * f / c, 0.0))
-        s_, c_ = fresnel(nu)
-        amp = np.abs(0.5 * (1 + 1j) * ((0.5 - c_) - 1j * (0.5 - s_)))
-        db += -20.0 * np.log10(np.maximum(amp, 1e-6))
-    out[mask] = db / len(freqs)
+    # well clear of the edge (|nu| > 4 at the lowest frequency) the wave is whole (lit) or
+    # gone (shadow, taken as 30 dB down); only legs near the edge need the Fresnel integrals
+    nu_min = np.sqrt(np.maximum(4.0 * delta * freqs[0] / c, 0.0))
+    db = np.where(sign > 0, 30.0, 0.0)
+    near = nu_min < 4.0
+    if near.any():
+        acc = np.zeros(int(near.sum()))
+        for f in freqs:
+            nu = sign[near] * np.sqrt(np.maximum(4.0 * delta[near] * f / c, 0.0))
+            s_, c_ = fresnel(nu)
+            amp = np.abs(0.5 * (1 + 1j) * ((0.5 - c_) - 1j * (0.5 - s_)))
+            acc += -20.0 * np.log10(np.maximum(amp, 1e-6))
+        db[near] = np.minimum(acc / len(freqs), 30.0)
+    out[mask] = db
     return out
 
 
