@@ -447,9 +447,9 @@ def _cmd_bench(args) -> int:
     if args.repeat < 1:
         raise NlosError(f"--repeat: expected a positive integer, got {args.repeat}")
     parts = [p.strip() for p in args.only.split(",") if p.strip()]
-    unknown = set(parts) - {"simulate", "frontend", "doa"}
+    unknown = set(parts) - {"simulate", "frontend", "doa", "localize"}
     if not parts or unknown:
-        raise NlosError(f"--only: expected simulate, frontend or doa, got {args.only!r}")
+        raise NlosError(f"--only: expected simulate, frontend, doa or localize, got {args.only!r}")
     console = Console(width=max(Console().width, 110))
     results = {}
     for part in parts:
@@ -463,6 +463,8 @@ def _cmd_bench(args) -> int:
                 results[part] = bench.bench_simulate(args.scene, repeat=args.repeat, progress=tick)
             elif part == "frontend":
                 results[part] = bench.bench_frontend(progress=tick)
+            elif part == "localize":
+                results[part] = bench.bench_localize(progress=tick)
             else:
                 results[part] = bench.bench_doa(progress=tick)
         for table in bench.tables(part, results[part]):
