@@ -26,6 +26,12 @@ class EventConfig:
     ----------
     window : float
         Power smoothing window, s.
+    octaves : tuple of float
+        Centre frequencies of octave bands watched besides the whole band (Hz):
+        a click whose energy sits in a few kilohertz stands far higher above
+        the noise in its own octaves than over the whole band; each band has
+        its own floor and threshold, and an event is declared when any band
+        crosses (the false-alarm rate grows only with the number of bands).
     highpass : float
         The detector looks at the audio high-passed at this frequency (Hz;
         2nd-order Butterworth; 0 for none): ambient noise is mostly below a few
@@ -57,6 +63,7 @@ class EventConfig:
 
     window: float = 0.5e-3
     highpass: float = 300.0
+    octaves: tuple = (500.0, 1000.0, 2000.0, 4000.0, 8000.0)
     tail_margin_db: float = 3.0
     block: float = 0.02
     floor_span: float = 1.0
@@ -179,6 +186,18 @@ def detect_events(audio: np.ndarray, fs: float, cfg: EventConfig | None = None) 
     power = smoothed_power(audio, fs, cfg.window, cfg.highpass)
     floor, thr, _ = noise_floor(power, fs, cfg)
     above = power > thr
+    # the octave bands: each with its own floor and threshold
+    from scipy.signal import butter, sosfilt
+
+    x = np.asarray(audio, dtype=float)
+    for fc in cfg.octaves:
+        lo, hi = fc / np.sqrt(2), min(fc * np.sqrt(2), 0.45 * fs)
+        if lo >= hi:
+            continue
+        sos = butter(2, (lo, hi), "bandpass", fs=fs, output="sos")
+        pb = smoothed_power(sosfilt(sos, x, axis=0), fs, max(cfg.window, 2.0 / fc), 0.0)
+        _, thr_b, _ = noise_floor(pb, fs, cfg)
+        above |= pb > thr_b
     quiet_n = max(int(cfg.quiet * fs), 1)
     max_n = int(cfg.max_length * fs)
     hold_n = int(cfg.holdoff * fs)
