@@ -22,7 +22,9 @@ import numpy as np
 from nlosloc.audio.beamform import (
     local_peaks,
     refine_azimuth,
+    srp_from_steering,
     srp_phat,
+    steering,
     unit_vectors,
     whitened_spectra,
 )
@@ -511,17 +513,8 @@ def _steering_cached(cache: dict, mics, c, freqs, azimuth, elevation):
     """Steering matrix (D, M, F) of a direction set at a set of bins, computed once per event."""
     key = (len(freqs), float(freqs[0]), float(freqs[-1]), np.size(azimuth), np.size(elevation))
     if key not in cache:
-        u = unit_vectors(azimuth, elevation).reshape(-1, 3)
-        tau = (u @ mics.T) / c
-        cache[key] = np.exp(-2j * np.pi * freqs[None, None, :] * tau[:, :, None])
+        cache[key] = steering(mics, c, freqs, azimuth, elevation)
     return cache[key]
-
-
-def _srp_with(steer: np.ndarray, Xw: np.ndarray) -> np.ndarray:
-    """SRP-PHAT with a precomputed steering matrix (see :func:`srp_phat`)."""
-    y = np.einsum("dmf,mf->df", steer, Xw)
-    m, nf = Xw.shape
-    return (np.abs(y) ** 2).sum(axis=1) / max(m * m * nf, 1)
 
 
 def _measure(seg, fs, mics, c, band, noise, az, tc, fl, cfg: ArrivalConfig, cache=None):
@@ -551,10 +544,10 @@ def _measure(seg, fs, mics, c, band, noise, az, tc, fl, cfg: ArrivalConfig, cach
         els = np.deg2rad(np.arange(-70.0, 71.0, 5.0))
         az2, el2 = np.meshgrid(grid, els)
         steer = _steering_cached(cache, mics, c, f, az2.ravel(), el2.ravel())
-        pm = _srp_with(steer, Xw).reshape(len(els), len(grid))
+        pm = srp_from_steering(steer, Xw).reshape(len(els), len(grid))
         p = pm.max(axis=0)
     else:
-        p = _srp_with(_steering_cached(cache, mics, c, f, grid, 0.0), Xw)
+        p = srp_from_steering(_steering_cached(cache, mics, c, f, grid, 0.0), Xw)
     peaks = local_peaks(p, grid, min_rel=0.5, min_sep=cfg.same_direction)
     az1 = min(peaks, key=lambda q: abs(np.angle(np.exp(1j * (q[0] - az)))))[0]
     el = None

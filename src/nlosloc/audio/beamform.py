@@ -92,9 +92,18 @@ def srp_phat(Xw, freqs, mics, c, azimuth, elevation=0.0) -> np.ndarray:
     numpy.ndarray
         ``(D,)`` power, normalised so that a perfectly coherent plane wave gives 1.
     """
+    return srp_from_steering(steering(mics, c, freqs, azimuth, elevation), Xw)
+
+
+def steering(mics, c, freqs, azimuth, elevation=0.0) -> np.ndarray:
+    """Steering phases exp(-j 2 pi f r_m . u / c) of directions, ``(D, M, F)``."""
     u = unit_vectors(azimuth, elevation).reshape(-1, 3)  # (D, 3)
-    tau = (u @ mics.T) / c  # (D, M): arrival advance of each mic
-    steer = np.exp(-2j * np.pi * freqs[None, None, :] * tau[:, :, None])  # (D, M, F)
+    tau = (u @ np.asarray(mics, dtype=float).T) / c  # (D, M): arrival advance of each mic
+    return np.exp(-2j * np.pi * freqs[None, None, :] * tau[:, :, None])
+
+
+def srp_from_steering(steer: np.ndarray, Xw: np.ndarray) -> np.ndarray:
+    """SRP-PHAT of whitened spectra ``(M, F)`` with steering ``(D, M, F)``, normalised to 1."""
     y = np.einsum("dmf,mf->df", steer, Xw)
     m, nf = Xw.shape
     return (np.abs(y) ** 2).sum(axis=1) / max(m * m * nf, 1)
