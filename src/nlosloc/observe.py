@@ -53,6 +53,9 @@ class ObserveConfig:
         Camera frames this close in time to the event count, s.
     resolution : float
         Occupancy grid cell, m.
+    remap_distance, remap_angle : float
+        The map's walls and edges are re-extracted when the robot has moved this
+        far (m) or turned this much (rad) since they last were.
     """
 
     frontend: FrontEndConfig = field(default_factory=FrontEndConfig)
@@ -61,6 +64,8 @@ class ObserveConfig:
     detection_tolerance: float = np.deg2rad(5.0)
     detection_window: float = 0.5
     resolution: float = 0.05
+    remap_distance: float = 0.2
+    remap_angle: float = np.deg2rad(10.0)
 
 
 @dataclass
@@ -148,24 +153,38 @@ def observe_session(session, cfg: ObserveConfig | None = None, progress=None):
     scans = [s for s in scans if t_lo <= s.t <= t_hi]
     nxt = 0
     out = []
+    # the map's walls and edges are re-extracted only once the robot has moved or turned
+    # (a static robot's map does not change between events)
+    perceived, perceived_at = None, None
     for k, an in enumerate(analyses):
         # every scan up to the event goes into the map
         while nxt < len(scans) and scans[nxt].t <= an.t:
             grid.update(scans[nxt], session.pose_at(scans[nxt].t), session.max_range)
             nxt += 1
         latest = scans[nxt - 1] if nxt > 0 else (scans[0] if scans else None)
-        out.append(_observe_event(session, an, grid, latest, scans, cfg))
+        if latest is not None and (
+            perceived is None or _moved(perceived_at, session.pose_at(latest.t), cfg)
+        ):
+            perceived = perceive(grid, range_noise=cfg.range_noise)
+            perceived_at = session.pose_at(latest.t)
+        out.append(_observe_event(session, an, perceived, latest, scans, cfg))
         if progress:
             progress(k + 1, len(analyses))
     return out
 
 
-def _observe_event(session, an: EventAnalysis, grid, latest, scans, cfg: ObserveConfig):
+def _moved(before, now, cfg: ObserveConfig) -> bool:
+    """Whether the robot moved or turned enough since ``before`` to re-read the map."""
+    step = float(np.hypot(*(np.asarray(now[:2]) - before[:2])))
+    turn = abs(float(wrap_angle(now[2] - before[2])))
+    return step > cfg.remap_distance or turn > cfg.remap_angle
+
+
+def _observe_event(session, an: EventAnalysis, perceived, latest, scans, cfg: ObserveConfig):
     origin = array_centre(session, an.pose)
     walls, edges, pts = [], [], np.zeros((0, 2))
     if latest is not None:
-        grid_map = perceive(grid, range_noise=cfg.range_noise)
-        map_walls, map_edges = grid_map.walls, grid_map.edges
+        map_walls, map_edges = perceived.walls, perceived.edges
         pose_s = session.pose_at(latest.t)
         sp, segs = scan_segments(latest, pose_s, range_noise=cfg.range_noise)
         pts = sp.map

@@ -33,7 +33,7 @@ class FrontEndConfig:
     events: EventConfig = field(default_factory=EventConfig)
     arrivals: ArrivalConfig = field(default_factory=ArrivalConfig)
     band_snr_db: float = 6.0
-    noise_span: float = 0.1
+    noise_span: float = 0.05
 
 
 @dataclass
