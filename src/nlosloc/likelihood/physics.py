@@ -56,7 +56,7 @@ class PhysicsConfig:
         Likelihood of a cell from which no predicted path explains any later arrival.
     wall_margin : float
         Metres beyond a perceived wall's ends that still reflect (walls are
-        seen only in part).
+        seen only in part), except at the diffraction edge, where the wall ends.
     range_scale : float
         Half-normal scale of the distance behind the edge, m (a weak prior).
     """
@@ -66,7 +66,7 @@ class PhysicsConfig:
     sigma_loss: float = 3.0
     floor: float = 1e-4
     unexplained: float = 1e-3
-    wall_margin: float = 0.5
+    wall_margin: float = 2.0
     range_scale: float = 6.0
 
 
@@ -210,6 +210,10 @@ def _wall_paths(w, A, E, X, Y, r_s, l_d, hidden, edge, freqs, c, cfg):
     """
     n = w.normal
     out = []
+    # walls are seen only in part: they may reach beyond what was seen, except at an end
+    # that is the diffraction edge itself (there the wall really ends)
+    m0 = 0.0 if np.hypot(*(w.p0 - E)) < 0.1 else cfg.wall_margin
+    m1 = 0.0 if np.hypot(*(w.p1 - E)) < 0.1 else cfg.wall_margin
 
     def crossing(px0, py0, qx, qy):
         """Where segments p -> q cross the wall's line, and whether on the wall."""
@@ -219,7 +223,7 @@ def _wall_paths(w, A, E, X, Y, r_s, l_d, hidden, edge, freqs, c, cfg):
             tau = (n @ w.p0 - (n[0] * px0 + n[1] * py0)) / den
         hx, hy = px0 + tau * dx, py0 + tau * dy
         u = (hx - w.p0[0]) * w.direction[0] + (hy - w.p0[1]) * w.direction[1]
-        ok = (tau > 0) & (tau < 1) & (u > -cfg.wall_margin) & (u < w.length + cfg.wall_margin)
+        ok = (tau > 0) & (tau < 1) & (u > -m0) & (u < w.length + m1)
         return hx, hy, ok
 
     # specular: x -> A' (A mirrored) crosses the wall at P
