@@ -40,13 +40,11 @@ def test_los_position_within_10_cm(chamber_errors):
 
 
 def test_nlos_median_after_three_clicks(chamber_errors):
-    """Regression guard. Issue 4 asks for <= 0.15 m (physics) and <= 0.5 m (paper); physics
-    reaches 0.135-0.16 m depending on the noise seed, so this guards 0.20 m until it is
-    met on every seed (see BENCHMARKS.md)."""
+    """Issue 4: median over the NLOS positions <= 0.15 m (physics), <= 0.5 m (paper)."""
     physics = np.median([chamber_errors[k, "physics"][-1] for k in range(2, 10)])
     paper = np.median([chamber_errors[k, "paper"][-1] for k in range(2, 10)])
     print(f"NLOS median after 3 clicks: physics {physics:.3f} m, paper {paper:.3f} m")
-    assert physics <= 0.20
+    assert physics <= 0.15
     assert paper <= 0.5
     assert physics < paper
 
