@@ -106,3 +106,17 @@ def test_inspect_bad_session_exits_2(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1
     assert "no such session folder" in err[0]
+
+
+def test_event_outside_the_pose_span_is_a_clear_error(tmp_path, capsys):
+    """A time outside what poses.csv covers is an error, not an extrapolation."""
+    sim = simulate(load_scene("chamber:5"))
+    s = sim.session
+    s.poses = s.poses[s.poses[:, 0] <= 0.6]  # the poses stop before the second click
+    s.scans = [sc for sc in s.scans if sc.t <= 0.6]
+    write_session(s, tmp_path / "s")
+    assert main(["inspect", str(tmp_path / "s")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1
+    assert "poses.csv" in err[0]
+    assert "outside the pose span" in err[0]
