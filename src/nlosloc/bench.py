@@ -305,20 +305,21 @@ def tables(part: str, res) -> list:
             t.add_row(*r)
         return t
 
+    def timing_row(key, r):
+        return (
+            str(r[key]),
+            f"{r['seconds']:.3f}",
+            f"{r['paths']:.1f}",
+            f"{r['diffraction_paths']:.1f}",
+        )
+
     if part == "simulate":
         b = res["baseline"]
         head = table(
             f"simulate {res['scene']}: {b['mics']} mics, {b['events']} clicks, "
             f"{b['audio_seconds']:g} s at {b['sample_rate'] / 1000:g} kHz",
             ("reflection order", "seconds", "paths per mic and click", "of which BTM"),
-            [
-                (
-                    str(b["reflection_order"]),
-                    f"{b['seconds']:.3f}",
-                    f"{b['paths']:.1f}",
-                    f"{b['diffraction_paths']:.1f}",
-                )
-            ],
+            [timing_row("reflection_order", b)],
         )
         cols = ("seconds", "paths per mic and click", "of which BTM")
         return [
@@ -326,28 +327,12 @@ def tables(part: str, res) -> list:
             table(
                 "time vs reflection order (8 mics)",
                 ("order", *cols),
-                [
-                    (
-                        str(r["reflection_order"]),
-                        f"{r['seconds']:.3f}",
-                        f"{r['paths']:.1f}",
-                        f"{r['diffraction_paths']:.1f}",
-                    )
-                    for r in res["by_order"]
-                ],
+                [timing_row("reflection_order", r) for r in res["by_order"]],
             ),
             table(
                 "time vs microphones (the scene's order)",
                 ("mics", *cols),
-                [
-                    (
-                        str(r["mics"]),
-                        f"{r['seconds']:.3f}",
-                        f"{r['paths']:.1f}",
-                        f"{r['diffraction_paths']:.1f}",
-                    )
-                    for r in res["by_mics"]
-                ],
+                [timing_row("mics", r) for r in res["by_mics"]],
             ),
         ]
     if part == "frontend":
