@@ -7,7 +7,7 @@ import pytest
 
 from nlosloc.cli import main
 from nlosloc.io import write_session
-from nlosloc.localize import LocalizeConfig, localize
+from nlosloc.localize import LocalizeConfig, errors_against_truth, localize
 from nlosloc.scene import load_scene
 from nlosloc.simulate import simulate
 
@@ -22,9 +22,7 @@ def chamber_errors():
         for method in ("physics", "paper"):
             res = localize(sim.session, LocalizeConfig(method=method))
             assert [round(e.t, 2) for e in res.events] == [0.31, 0.91, 1.51]
-            out[k, method] = [
-                float(np.hypot(e.x - tr[i, 1], e.y - tr[i, 2])) for i, e in enumerate(res.events)
-            ]
+            out[k, method] = errors_against_truth(res, tr)
             out[k, method + "-kinds"] = [e.kind for e in res.events]
     return out
 
@@ -92,3 +90,20 @@ def test_localize_bad_input_exits_2(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1
     assert err[0].startswith("nlosloc: error:")
+
+
+@pytest.mark.parametrize("k", [1, 4, 7])
+def test_a_1_khz_pulse_band_limited_to_3_khz(k):
+    """Not our clicker: a 2-cycle 1 kHz Gabor pulse (energy below ~2.5 kHz)."""
+    import dataclasses
+
+    from nlosloc.scene import SourceConfig
+
+    scene = load_scene(f"chamber:{k}")
+    scene = dataclasses.replace(
+        scene, source=SourceConfig(signal="gabor", frequency=1000.0, cycles=2.0, level=1.0)
+    )
+    sim = simulate(scene)
+    res = localize(sim.session, LocalizeConfig(method="physics"))
+    assert [e.kind for e in res.events] == ["los" if k == 1 else "nlos"] * 3
+    assert errors_against_truth(res, sim.session.truth)[-1] <= 0.3

@@ -93,6 +93,29 @@ class EventAnalysis:
         return diffraction_loss(self.first, later)
 
 
+def windows_for_band(cfg: ArrivalConfig, band) -> ArrivalConfig:
+    """Direction-map windows long enough for the event's band.
+
+    A window should hold a few periods of the signal: 2.5 periods at half the
+    band's upper edge (a broadband click keeps ``cfg.frame``; a 1 kHz pulse
+    band-limited to 2-3 kHz gets about 2 ms), at most 4 ms; the hop,
+    direction and spectrum windows scale with it.
+    """
+    fc = 0.5 * float(band[1])
+    frame = float(np.clip(2.5 / fc, cfg.frame, 4e-3))
+    if frame <= cfg.frame:
+        return cfg
+    k = frame / cfg.frame
+    return dataclasses.replace(
+        cfg,
+        frame=frame,
+        hop=cfg.hop * k,
+        direction_window=cfg.direction_window * k,
+        spectrum_window=max(cfg.spectrum_window, 2 * frame),
+        memory=cfg.memory * k,
+    )
+
+
 def _noise_segment(audio, fs, start, prev_stop, span, lookback):
     """Audio of ``span`` s before an event's search window (after the previous event)."""
     guard = int((lookback + 0.005) * fs)
@@ -129,13 +152,14 @@ def analyse_audio(session, cfg: FrontEndConfig | None = None, progress=None) -> 
         )
         seg = audio[ev.start : ev.start + int(cfg.arrivals.span * fs)]
         band = estimate_band(seg, noise, fs, cfg.band_snr_db)
+        acfg = windows_for_band(cfg.arrivals, band)
         ref = noise_reference(
             noise,
             fs,
             session.array,
             session.speed_of_sound,
             band,
-            dataclasses.replace(cfg.arrivals, hop=cfg.arrivals.frame),
+            dataclasses.replace(acfg, hop=acfg.frame),
         )
         arrivals, dmap = extract_arrivals(
             audio,
@@ -145,7 +169,7 @@ def analyse_audio(session, cfg: FrontEndConfig | None = None, progress=None) -> 
             session.speed_of_sound,
             band,
             ref,
-            cfg.arrivals,
+            acfg,
             t0=session.start_time,
             earliest=prev_stop,
         )
