@@ -111,26 +111,3 @@ def test_physics_likelihood_supports_the_target_and_not_the_lit_region(k):
     assert _at(ll, *truth) >= np.quantile(ll, 0.99)
     # a cell in plain view of the array (in front of the screen) gets the floor
     assert _at(ll, 1.0, 0.0) == pytest.approx(np.log(1e-4))
-
-
-def test_diffracted_pulse_is_picked_later_than_a_reflection():
-    """The edge low-passes the pulse: the picker's delay is positive and of tens of µs, as
-    measured on the chamber (the picked time difference is ~11 µs short of the truth)."""
-    from nlosloc.likelihood.physics import diffraction_pick_delay
-
-    sim = simulate(load_scene("chamber:6"))
-    obs = observe_session(sim.session)[0]
-    edge = edge_geometry(obs)
-    theta_r, psi_max = receiver_angle(obs.origin, edge)
-    r_r = float(np.hypot(*(edge.point - obs.origin)))
-    delays = diffraction_pick_delay(
-        obs.analysis.strongest_later(), edge, theta_r, r_r, 343.0, np.deg2rad([30.0, 60.0])
-    )
-    assert np.all(delays > 3e-6)
-    assert np.all(delays < 50e-6)
-    # the measured bias of the time difference on this event
-    rec = sim.events[0]
-    truth = sorted((p for p in rec.centre_paths if p.vertical == "none"), key=lambda p: p.length)
-    dt_true = (truth[1].length - truth[0].length) / 343.0
-    dt_meas = obs.analysis.arrivals[1].onset - obs.analysis.arrivals[0].onset
-    assert dt_true - dt_meas == pytest.approx(float(np.mean(delays)), abs=6e-6)

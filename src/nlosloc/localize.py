@@ -223,7 +223,6 @@ def auditory_log_likelihood(
             an.band,
             c,
             cfg.physics,
-            reference=an.strongest_later(),
         )
     # the published method: eq. 9 = diffraction (eqs. 5-6) x reflection (eqs. 7-8)
     total = np.zeros(grid.shape)

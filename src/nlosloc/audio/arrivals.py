@@ -108,14 +108,6 @@ class Arrival:
         True when it was judged a floor or ceiling echo (rejected).
     azimuth_map : float or None
         Direction in the map frame, rad (set by the caller from the pose).
-    waveform : (K,) array
-        The beam steered to it, from a frame before its onset to three after.
-    waveform_onset : float
-        Its onset within ``waveform``, fractional samples.
-    noise_sd : float
-        Noise standard deviation of the beam.
-    sample_rate : float
-        Hz (of ``waveform``).
     """
 
     onset: float
@@ -128,10 +120,6 @@ class Arrival:
     spectrum_db: np.ndarray = field(repr=False, default_factory=lambda: np.zeros(0))
     vertical: bool = False
     azimuth_map: float | None = None
-    waveform: np.ndarray = field(repr=False, default_factory=lambda: np.zeros(0))
-    waveform_onset: float = 0.0
-    noise_sd: float = 0.0
-    sample_rate: float = 0.0
 
 
 def estimate_band(segment: np.ndarray, noise: np.ndarray, fs: float, min_snr_db: float = 6.0):
@@ -587,10 +575,6 @@ def _measure(seg, fs, mics, c, band, noise, az, tc, fl, cfg: ArrivalConfig, cach
         0.0 if el is None else el,
     )
     peak = float(np.max(np.abs(yb[:dw]))) if len(yb) else 0.0
-    w0 = max(int(np.floor(onset)) - fl, 0)
-    wave = beam(
-        seg[w0 : min(int(np.floor(onset)) + 3 * fl, n)], fs, mics, c, az1, 0.0 if el is None else el
-    )
     snr = 10 * np.log10(max(float(_band_spectra(win.T, fs, band)[2]), 1e-300) / noise)
     sw = min(int(round(cfg.spectrum_window * fs)), len(yb))
     taper = np.ones(sw)
@@ -610,8 +594,4 @@ def _measure(seg, fs, mics, c, band, noise, az, tc, fl, cfg: ArrivalConfig, cach
         freqs=freqs[sel],
         spectrum_db=20 * np.log10(np.maximum(spec[sel], 1e-30)),
         vertical=vertical,
-        waveform=wave,
-        waveform_onset=float(onset - w0),
-        noise_sd=noise_sd,
-        sample_rate=float(fs),
     )

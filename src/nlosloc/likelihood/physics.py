@@ -242,64 +242,6 @@ def _wall_paths(w, A, E, X, Y, r_s, l_d, hidden, edge, freqs, c, cfg):
     return out
 
 
-def diffraction_pick_delay(
-    reference, edge: EdgeGeometry, theta_r: float, r_r: float, c: float, psis, r_s: float = 1.5
-) -> np.ndarray:
-    """How much later the onset picker times a diffracted arrival than a specular one, s.
-
-    The diffracted pulse is reshaped (low-passed) by the edge, so a picker
-    that times the leading edge of the sound finds it later after the
-    geodesic time than it does for an undistorted reflection. The measured
-    reflection is the source pulse as the array hears it; convolving it with
-    the BTM response of the edge (at NLOS angle psi) gives the diffracted
-    arrival, and the same picker on both gives the delay:
-    delay(psi) = [pick(w * h_psi) - (pick(w) + onset of h_psi)] / fs.
-
-    Parameters
-    ----------
-    reference : Arrival
-        A specular arrival with its ``waveform`` (the beam toward it).
-    edge : EdgeGeometry
-    theta_r, r_r : float
-        The array's angle about the edge (rad) and distance from it (m).
-    c : float
-        m/s.
-    psis : (K,) array
-        NLOS angles to evaluate, rad.
-    r_s : float
-        Source distance behind the edge used for the response, m.
-
-    Returns
-    -------
-    (K,) array
-        Seconds (0 where it cannot be evaluated).
-    """
-    from nlosloc.audio.arrivals import aic_onset, leading_edge
-    from nlosloc.propagation.paths import Path
-    from nlosloc.propagation.render import RenderConfig, render_diffraction
-
-    fs = reference.sample_rate
-    w = np.asarray(reference.waveform, dtype=float)
-    out = np.zeros(len(psis))
-    if fs <= 0 or len(w) < 32:
-        return out
-    span = int(round(1e-3 * fs))
-    p_w = reference.waveform_onset
-    for k, psi in enumerate(psis):
-        g = WedgeGeometry(r_s, theta_r - np.pi - psi, r_r, theta_r, 0.0, edge.wedge_angle)
-        path = Path("diffraction", np.zeros((3, 2)), g.onset_distance(), 1.0, wedge=g)
-        n0, h = render_diffraction(path, fs, c, RenderConfig(diffraction_duration=0.004))
-        j0 = g.onset_distance() / c * fs - n0  # where the geodesic time falls in h
-        y = np.convolve(w, h)
-        sd = reference.noise_sd * float(np.sqrt(np.sum(h**2)))
-        coarse = p_w + j0
-        p_y = leading_edge(
-            y, aic_onset(y[: int(coarse + 3 * span)]) if coarse > 8 else coarse, sd, span
-        )
-        out[k] = (p_y - (p_w + j0)) / fs
-    return out
-
-
 def log_physics(
     xs,
     ys,
@@ -312,7 +254,6 @@ def log_physics(
     band,
     c: float,
     cfg: PhysicsConfig | None = None,
-    reference=None,
 ):
     """Log-likelihood of the physics model over the grid.
 
@@ -336,9 +277,6 @@ def log_physics(
     c : float
         m/s.
     cfg : PhysicsConfig, optional
-    reference : Arrival, optional
-        A specular arrival whose waveform calibrates the diffracted pulse's
-        onset delay (:func:`diffraction_pick_delay`); None: no correction.
 
     Returns
     -------
@@ -359,13 +297,6 @@ def log_physics(
 
     freqs = np.linspace(band[0], band[1], 8)
     paths = [_wall_paths(w, A, E, X, Y, r_s, l_d, hidden, edge, freqs, c, cfg) for w in walls]
-    # the picker times the reshaped diffracted pulse later than a reflection: correct the
-    # measured time differences for it, cell by cell (its NLOS angle)
-    pick = np.zeros(X.shape)
-    if reference is not None and len(getattr(reference, "waveform", ())) and hidden.any():
-        grid_psi = np.array([0.03, 0.25, 0.7, max(psi_max - 0.03, 0.75)])
-        delays = diffraction_pick_delay(reference, edge, theta_r, r_r, c, grid_psi)
-        pick[hidden] = np.interp(psi[hidden], grid_psi, delays)
     # the later arrivals are assigned to predicted paths by geometric consistency: the best
     # (arrival, path) match counts, with a floor when no path explains any arrival (the
     # strongest later arrival need not be the specular one)
@@ -373,7 +304,7 @@ def log_physics(
     best_lr = np.full(X.shape, np.nan)
     best_knife = np.zeros(X.shape)
     for onset, az_meas in later:
-        dt = onset - first_onset + pick
+        dt = onset - first_onset
         for wp in paths:
             for dt_pred, az_pred, valid, spec in wp:
                 s = np.exp(
