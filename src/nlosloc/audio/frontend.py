@@ -33,7 +33,7 @@ class FrontEndConfig:
     events: EventConfig = field(default_factory=EventConfig)
     arrivals: ArrivalConfig = field(default_factory=ArrivalConfig)
     band_snr_db: float = 6.0
-    noise_span: float = 0.05
+    noise_span: float = 0.1
 
 
 @dataclass
@@ -93,17 +93,34 @@ class EventAnalysis:
         return diffraction_loss(self.first, later)
 
 
-def windows_for_band(cfg: ArrivalConfig, band) -> ArrivalConfig:
-    """Direction-map windows long enough for the event's band.
+def spectral_centroid(segment, noise, fs: float, band) -> float:
+    """Centroid of an event's power above the noise within its band, Hz."""
+    from scipy.signal import welch
 
-    A window should hold a few periods of the signal: 2.5 periods at half the
-    band's upper edge (a broadband click keeps ``cfg.frame``; a 1 kHz pulse
-    band-limited to 2-3 kHz gets about 2 ms), at most 4 ms; the hop,
-    direction and spectrum windows scale with it.
+    nper = int(min(256, len(segment), len(noise)))
+    f, pe = welch(np.asarray(segment, dtype=float), fs, nperseg=nper, axis=0)
+    _, pn = welch(np.asarray(noise, dtype=float), fs, nperseg=nper, axis=0)
+    ex = np.maximum(pe.mean(axis=1) - pn.mean(axis=1), 0.0)
+    sel = (f >= band[0]) & (f <= band[1])
+    if ex[sel].sum() <= 0:
+        return float(np.sqrt(band[0] * band[1]))
+    return float((f[sel] * ex[sel]).sum() / ex[sel].sum())
+
+
+def windows_for_band(cfg: ArrivalConfig, band, centroid: float) -> ArrivalConfig:
+    """Direction-map windows long enough for the event's sound.
+
+    A window should hold a few periods of the signal: 2.5 periods at the
+    centroid of its spectrum, at most 4 ms, and the hop, direction and
+    spectrum windows scale with it; unless that is under 1.5 ``cfg.frame`` (a
+    click centred above ~1.7 kHz keeps the short windows, which separate close
+    arrivals best). A 1 kHz pulse gets about 2.5 ms.
     """
-    fc = 0.5 * float(band[1])
+    fc = max(float(centroid), 1.0)
     frame = float(np.clip(2.5 / fc, cfg.frame, 4e-3))
-    if frame <= cfg.frame:
+    if frame < 1.5 * cfg.frame:
+        # a click whose band reaches a few kilohertz keeps the short windows, which
+        # separate close arrivals best
         return cfg
     k = frame / cfg.frame
     return dataclasses.replace(
@@ -152,7 +169,7 @@ def analyse_audio(session, cfg: FrontEndConfig | None = None, progress=None) -> 
         )
         seg = audio[ev.start : ev.start + int(cfg.arrivals.span * fs)]
         band = estimate_band(seg, noise, fs, cfg.band_snr_db)
-        acfg = windows_for_band(cfg.arrivals, band)
+        acfg = windows_for_band(cfg.arrivals, band, spectral_centroid(seg, noise, fs, band))
         ref = noise_reference(
             noise,
             fs,
