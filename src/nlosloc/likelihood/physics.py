@@ -293,6 +293,10 @@ def log_physics(
     r_s = np.hypot(X - E[0], Y - E[1])
     r_r = float(np.hypot(*(E - A)))
     hidden = (psi > 0) & (psi < psi_max) & (r_s > 0.05)
+    # only hidden cells can be supported: compute on them alone (1-D), the rest is the floor
+    shape, keep = X.shape, hidden
+    X, Y, psi, r_s = X[keep], Y[keep], psi[keep], r_s[keep]
+    hidden = np.ones(X.shape, dtype=bool)
     l_d = r_s + r_r
 
     freqs = np.linspace(band[0], band[1], 8)
@@ -331,5 +335,6 @@ def log_physics(
             )
         loss_term = np.where(have, np.exp(-0.5 * ((loss_db - pred) / cfg.sigma_loss) ** 2), 1.0)
         like = like * loss_term
-    like = np.where(hidden, like, 0.0)
-    return np.log(cfg.floor + (1.0 - cfg.floor) * like)
+    out = np.zeros(shape)
+    out[keep] = like
+    return np.log(cfg.floor + (1.0 - cfg.floor) * out)
