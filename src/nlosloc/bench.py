@@ -128,6 +128,13 @@ def scene_at_snr(spec: str, snr_db: float, seed: int = 0) -> Scene:
     return dataclasses.replace(scene, noise_rms=1e-5 * 10 ** ((snr0 - snr_db) / 20), seed=seed)
 
 
+def _scene(spec: str, snr: float | None, seed: int) -> Scene:
+    """The scene with a seed, and with its noise set for ``snr`` (dB) unless None."""
+    if snr is None:
+        return dataclasses.replace(load_scene(spec), seed=seed)
+    return scene_at_snr(spec, snr, seed)
+
+
 def bench_doa(
     positions=range(1, 10), snrs=(None, 10.0), windows=(1e-3, 2e-3), seeds=(0,), progress=None
 ) -> list[dict]:
@@ -162,11 +169,7 @@ def bench_doa(
     jobs = [(k, snr, seed) for k in positions for snr in snrs for seed in seeds]
     for done, (k, snr, seed) in enumerate(jobs, start=1):
         spec = f"chamber:{k}"
-        scene = (
-            dataclasses.replace(load_scene(spec), seed=seed)
-            if snr is None
-            else scene_at_snr(spec, snr, seed)
-        )
+        scene = _scene(spec, snr, seed)
         sim = simulate(scene)
         s = sim.session
         fs, c = s.sample_rate, s.speed_of_sound
@@ -245,11 +248,7 @@ def bench_frontend(positions=range(1, 10), snrs=(None, 20.0, 10.0), seeds=(0, 1)
     acc: dict = {}
     for done, (snr, k, seed) in enumerate(jobs, start=1):
         spec = f"chamber:{k}"
-        scene = (
-            dataclasses.replace(load_scene(spec), seed=seed)
-            if snr is None
-            else scene_at_snr(spec, snr, seed)
-        )
+        scene = _scene(spec, snr, seed)
         sim = simulate(scene)
         t = time.perf_counter()
         analyses = analyse_audio(sim.session, cfg)

@@ -174,15 +174,18 @@ def session_grid(session, cfg: LocalizeConfig) -> Grid:
     return Grid.covering(np.array([centre - half, centre + half]), cfg.resolution, 0.0)
 
 
-def free_space(session, grid: Grid, cfg: LocalizeConfig) -> np.ndarray:
-    """Cells the target may occupy: not seen occupied by the depth camera, ``(ny, nx)`` bool."""
-    occ = OccupancyGrid(resolution=cfg.resolution)
-    for s in session.scans:
-        occ.update(s, session.pose_at(s.t), session.max_range)
-    if not session.scans:
-        return np.ones(grid.shape, dtype=bool)
+def free_space(occupancy: OccupancyGrid, grid: Grid) -> np.ndarray:
+    """Cells the target may occupy: not seen occupied by the depth camera, ``(ny, nx)`` bool.
+
+    Parameters
+    ----------
+    occupancy : OccupancyGrid
+        The map of the session's scans.
+    grid : Grid
+        The belief's grid.
+    """
     mask = np.ones(grid.shape, dtype=bool)
-    occupied = occ.occupied_points(0.7)
+    occupied = occupancy.occupied_points(0.7)
     if len(occupied):
         inside = grid.contains(occupied)
         iy, ix = grid.index_of(occupied[inside])
@@ -273,9 +276,11 @@ def localize(
         from nlosloc.likelihood.calibration import default_calibration
 
         calibration = default_calibration()
-    observations = observe_session(session, cfg.observe)
+    # one map of the scans, built while observing the events and reused for free space
+    occupancy = OccupancyGrid(resolution=cfg.observe.resolution)
+    observations = observe_session(session, cfg.observe, occupancy=occupancy)
     grid = session_grid(session, cfg)
-    free = free_space(session, grid, cfg)
+    free = free_space(occupancy, grid)
     filt = GridFilter(grid, speed=cfg.speed, free=free)
     p_detect = session.p_detect if session.p_detect is not None else cfg.p_detect
     # one timeline of camera frames and sound events

@@ -131,7 +131,7 @@ def array_centre(session, pose) -> np.ndarray:
     return robot_to_map(np.mean(session.array[:, :2], axis=0)[None, :], pose)[0]
 
 
-def observe_session(session, cfg: ObserveConfig | None = None, progress=None):
+def observe_session(session, cfg: ObserveConfig | None = None, progress=None, occupancy=None):
     """Run the front end and tie every event to the perceived map.
 
     Parameters
@@ -140,6 +140,9 @@ def observe_session(session, cfg: ObserveConfig | None = None, progress=None):
     cfg : ObserveConfig, optional
     progress : callable, optional
         ``progress(done, total)`` per event.
+    occupancy : OccupancyGrid, optional
+        A map to accumulate the scans into; given, it ends holding every scan
+        of the session (so the caller need not build it again).
 
     Returns
     -------
@@ -147,7 +150,7 @@ def observe_session(session, cfg: ObserveConfig | None = None, progress=None):
     """
     cfg = cfg or ObserveConfig()
     analyses = analyse_audio(session, cfg.frontend)
-    grid = OccupancyGrid(resolution=cfg.resolution)
+    grid = OccupancyGrid(resolution=cfg.resolution) if occupancy is None else occupancy
     scans = sorted(session.scans, key=lambda s: s.t)
     t_lo, t_hi = session.poses[0, 0], session.poses[-1, 0]
     scans = [s for s in scans if t_lo <= s.t <= t_hi]
@@ -170,6 +173,9 @@ def observe_session(session, cfg: ObserveConfig | None = None, progress=None):
         out.append(_observe_event(session, an, perceived, latest, scans, cfg))
         if progress:
             progress(k + 1, len(analyses))
+    if occupancy is not None:
+        for sc in scans[nxt:]:
+            grid.update(sc, session.pose_at(sc.t), session.max_range)
     return out
 
 
