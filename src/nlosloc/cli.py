@@ -19,6 +19,7 @@ from pathlib import Path
 
 from nlosloc import __version__
 from nlosloc.errors import NlosError
+from nlosloc.localize import METHODS
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -69,7 +70,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     lo.add_argument("session", type=Path, help="session folder (nlosloc-session/1)")
     lo.add_argument("--out", type=Path, required=True, help="result JSON to write")
-    lo.add_argument("--method", choices=("physics", "paper"), default="physics")
+    lo.add_argument("--method", choices=METHODS, default="physics")
     lo.add_argument("--belief", type=Path, default=None, help="save the belief grids (.npz)")
     lo.add_argument("--plot", type=Path, default=None, help="folder for the figures")
     lo.add_argument(

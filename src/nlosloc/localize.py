@@ -24,6 +24,7 @@ from nlosloc.observe import EventObservation, ObserveConfig, edge_geometry, obse
 from nlosloc.perception import OccupancyGrid
 
 RESULT_FORMAT = "nlosloc-result/1"
+METHODS = ("physics", "paper", "direct-only", "visual-only")
 
 
 @dataclass(frozen=True)
@@ -33,11 +34,17 @@ class LocalizeConfig:
     Attributes
     ----------
     method : str
-        ``physics`` (default) or ``paper``.
+        ``physics`` (default) or ``paper`` (camera x auditory, eq. 3); the
+        baselines ``direct-only`` (the first arrival's direction as if it were
+        the direct path, at every event, and nothing else: what a line-of-sight
+        localizer does) and ``visual-only`` (the camera's detection /
+        no-detection likelihood alone: search and track without sound).
     resolution : float
         Grid cell, m.
     margin : float
-        Grid margin beyond everything seen, m.
+        Grid margin beyond everything seen, m. A hidden target is by definition
+        beyond what the camera saw (a corridor's other arm, behind a wall), so
+        this reaches a few metres past it.
     max_extent : float
         Largest grid side, m.
     speed : float
@@ -60,7 +67,7 @@ class LocalizeConfig:
 
     method: str = "physics"
     resolution: float = 0.05
-    margin: float = 2.0
+    margin: float = 4.0
     max_extent: float = 24.0
     speed: float = 0.05
     sigma_direct: float = np.deg2rad(2.0)
@@ -73,8 +80,8 @@ class LocalizeConfig:
     physics: PhysicsConfig = field(default_factory=PhysicsConfig)
 
     def __post_init__(self):
-        if self.method not in ("physics", "paper"):
-            raise NlosError(f"method: expected 'physics' or 'paper', got {self.method!r}")
+        if self.method not in METHODS:
+            raise NlosError(f"method: expected one of {', '.join(METHODS)}, got {self.method!r}")
         if not self.resolution > 0 or not self.speed >= 0:
             raise NlosError("resolution must be > 0 and speed >= 0")
 
@@ -205,7 +212,7 @@ def auditory_log_likelihood(
     if an.first is None:
         return None
     xs, ys = grid.xs, grid.ys
-    if obs.kind == "los":
+    if obs.kind == "los" or cfg.method == "direct-only":
         return log_direct(
             xs, ys, obs.origin, an.first.azimuth_map, cfg.sigma_direct, cfg.range_scale
         )
@@ -213,7 +220,11 @@ def auditory_log_likelihood(
     if edge is None:
         return None
     if cfg.method == "physics":
-        later = [(a.onset, a.azimuth_map) for a in an.arrivals[1:]]
+        first = max(an.first.peak, 1e-30)
+        later = [
+            (a.onset, a.azimuth_map, 20 * np.log10(max(a.peak, 1e-30) / first))
+            for a in an.arrivals[1:]
+        ]
         return log_physics(
             xs,
             ys,
@@ -284,7 +295,8 @@ def localize(
     filt = GridFilter(grid, speed=cfg.speed, free=free)
     p_detect = session.p_detect if session.p_detect is not None else cfg.p_detect
     # one timeline of camera frames and sound events
-    items = [(s.t, 0, s) for s in session.scans if s.detections is not None]
+    camera = cfg.method != "direct-only"
+    items = [(s.t, 0, s) for s in session.scans if camera and s.detections is not None]
     items += [(o.t, 1, o) for o in observations]
     items.sort(key=lambda x: (x[0], x[1]))
     results = []
@@ -307,7 +319,11 @@ def localize(
             continue
         prior = filt.belief.copy() if keep_beliefs else None
         # eq. 9 (or the physics model): the event's auditory likelihood
-        loglik = auditory_log_likelihood(item, grid, calibration, session.speed_of_sound, cfg)
+        loglik = (
+            None
+            if cfg.method == "visual-only"
+            else auditory_log_likelihood(item, grid, calibration, session.speed_of_sound, cfg)
+        )
         report = filt.update_log(loglik) if loglik is not None else None
         est = filt.estimate()
         results.append(

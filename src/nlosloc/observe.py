@@ -197,8 +197,14 @@ def _observe_event(session, an: EventAnalysis, perceived, latest, scans, cfg: Ob
         scan_edges = occluding_edges(
             latest, pose_s, segs, max_range=session.max_range, range_noise=cfg.range_noise
         )
-        # the map's walls, and the scan's segments the map does not already hold
-        walls = list(segs) + [w for w in map_walls if not _held(w, segs)]
+        # the scan's segments (first: its edges index them), and the map's walls that the
+        # scan does not hold or holds only in part (the map keeps the parts of a wall seen
+        # before, which still block and reflect)
+        walls = list(segs) + [
+            w
+            for w in map_walls
+            if not any(_held(w, [s]) and w.length <= s.length + 0.05 for s in segs)
+        ]
         edges = list(scan_edges) + list(map_edges)
     dets = _detections_near(session, scans, an.t, cfg.detection_window)
 

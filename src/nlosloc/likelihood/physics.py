@@ -47,6 +47,9 @@ class PhysicsConfig:
         its peak by tens of microseconds).
     sigma_azimuth : float
         Of a reflection's direction, rad.
+    azimuth_outlier : float
+        Weight of the outlier part of the direction model (a direction far off
+        still matches at this fraction when the time difference does).
     sigma_loss : float
         Of the measured diffraction loss, dB (spectral estimates of single
         arrivals scatter by a few dB).
@@ -59,15 +62,21 @@ class PhysicsConfig:
         seen only in part), except at the diffraction edge, where the wall ends.
     range_scale : float
         Half-normal scale of the distance behind the edge, m (a weak prior).
+    edge_wall_max_db : float
+        An arrival this much stronger than the first (dB) is not the diffracted
+        wave reflected off a wall (whose level is at most the first's, less the
+        reflection and the longer path, plus a margin for overlapping arrivals).
     """
 
     sigma_time: float = 1.0e-4
     sigma_azimuth: float = np.deg2rad(2.0)
+    azimuth_outlier: float = 0.1
     sigma_loss: float = 3.0
     floor: float = 1e-4
     unexplained: float = 1e-3
     wall_margin: float = 2.0
     range_scale: float = 6.0
+    edge_wall_max_db: float = 6.0
 
 
 @dataclass(frozen=True)
@@ -139,7 +148,9 @@ def tabulated_loss(psi, r_s, r_r, wedge_angle: float, theta_r: float, band, c: f
     """
     step = np.deg2rad(5.0)
     psis, ells, freqs, table = _loss_table(
-        round(float(wedge_angle), 6), round(float(theta_r) / step) * step, float(c)
+        round(float(wedge_angle), 6),
+        min(round(float(theta_r) / step) * step, float(wedge_angle) - 1e-3),
+        float(c),
     )
     sel = (freqs >= band[0]) & (freqs <= band[1])
     if not sel.any():
@@ -194,19 +205,55 @@ def _knife_edge_db(px, py, X, Y, edge: EdgeGeometry, freqs, c: float, mask):
     return out
 
 
-def _wall_paths(w, A, E, X, Y, r_s, l_d, hidden, edge, freqs, c, cfg):
+def crosses_walls(px, py, qx, qy, walls, tol: float = 0.1) -> np.ndarray:
+    """Whether each segment p -> q crosses one of ``walls`` (a proper crossing), bool.
+
+    A leg of a predicted path that crosses a perceived wall is blocked.
+    Crossings within ``tol`` metres of either end do not count, so a leg may
+    start or end on a wall (its reflection point) or at the edge, whose
+    perceived position and wall ends scatter by centimetres.
+
+    Parameters
+    ----------
+    px, py, qx, qy : arrays of one shape (or scalars)
+        Ends of the legs, m.
+    walls : list of Segment
+        ``p0``, ``p1`` (m).
+    tol : float
+        m.
+    """
+    dx, dy = np.subtract(qx, px), np.subtract(qy, py)
+    eps = tol / np.maximum(np.hypot(dx, dy), 1e-9)
+    out = np.zeros(np.broadcast(px, py, qx, qy).shape, dtype=bool)
+    for w in walls:
+        ex, ey = w.p1[0] - w.p0[0], w.p1[1] - w.p0[1]
+        den = dx * ey - dy * ex
+        ax, ay = w.p0[0] - px, w.p0[1] - py
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (ax * ey - ay * ex) / den
+            u = (ax * dy - ay * dx) / den
+        out |= (t > eps) & (t < 1 - eps) & (u > 0) & (u < 1)
+    return out
+
+
+def _wall_paths(w, A, E, X, Y, r_s, l_d, hidden, edge, freqs, c, cfg, others=()):
     """The paths that reflect once off wall ``w``, predicted for every cell.
 
     Each entry is (delay after the diffraction, direction of arrival, valid,
-    (L_r, knife-edge dB) for the specular path, else None):
+    (L_r, knife-edge dB) for the specular path else None, kind):
 
     * specular x -> w -> A: through the array mirrored in the wall;
     * wall then edge, x -> w -> E -> A: through the cell mirrored in the wall,
       arriving from the edge's direction.
 
-    An edge-then-wall path x -> E -> w -> A is left out: its delay after the
-    diffraction and its direction are the same from every cell, so it says
-    nothing of where the target is.
+    * edge then wall, x -> E -> w -> A: its delay after the diffraction and its
+      direction are the same from every cell, so it says nothing of where the
+      target is; but it explains an arrival equally well from every cell, so
+      that no cell is credited for explaining it by some other path (a cell
+      next to the edge would explain it as a specular).
+
+    A path is valid where it meets the wall within its (extended) extent and
+    none of its legs crosses one of the ``others`` walls (as perceived).
     """
     n = w.normal
     out = []
@@ -229,16 +276,37 @@ def _wall_paths(w, A, E, X, Y, r_s, l_d, hidden, edge, freqs, c, cfg):
     # specular: x -> A' (A mirrored) crosses the wall at P
     a_img = A - 2.0 * ((A - w.p0) @ n) * n
     px, py, valid = crossing(X, Y, a_img[0], a_img[1])
+    if others and valid.any():
+        v = np.flatnonzero(valid)
+        blocked = crosses_walls(X[v], Y[v], px[v], py[v], others) | crosses_walls(
+            px[v], py[v], A[0], A[1], others
+        )
+        valid[v[blocked]] = False
     l_r = np.hypot(a_img[0] - X, a_img[1] - Y)
     az = np.arctan2(py - A[1], px - A[0])
     knife = _knife_edge_db(px, py, X, Y, edge, freqs, c, valid & hidden)
-    out.append(((l_r - l_d) / c, az, valid, (l_r, knife)))
+    out.append(((l_r - l_d) / c, az, valid, (l_r, knife), "specular"))
     # wall then edge: x' (x mirrored) -> E crosses the wall
     side = (X - w.p0[0]) * n[0] + (Y - w.p0[1]) * n[1]
     xi, yi = X - 2 * side * n[0], Y - 2 * side * n[1]
-    _, _, ok2 = crossing(xi, yi, np.full(X.shape, E[0]), np.full(X.shape, E[1]))
+    hx, hy, ok2 = crossing(xi, yi, np.full(X.shape, E[0]), np.full(X.shape, E[1]))
+    ok2 &= side > 0
+    if others and ok2.any():
+        v = np.flatnonzero(ok2)
+        blocked = crosses_walls(X[v], Y[v], hx[v], hy[v], others) | crosses_walls(
+            hx[v], hy[v], E[0], E[1], others
+        )
+        ok2[v[blocked]] = False
     l_rd = np.hypot(E[0] - xi, E[1] - yi)
-    out.append(((l_rd - r_s) / c, float(np.arctan2(*(E - A)[::-1])), ok2 & (side > 0), None))
+    out.append(((l_rd - r_s) / c, float(np.arctan2(*(E - A)[::-1])), ok2, None, "wall-edge"))
+    # edge then wall: E -> A' crosses the wall at Q
+    qx, qy, ok3 = crossing(np.array(E[0]), np.array(E[1]), a_img[0], a_img[1])
+    if ok3 and others:
+        ok3 = not (crosses_walls(E[0], E[1], qx, qy, others) | crosses_walls(qx, qy, *A, others))
+    if ok3 and (E - w.p0) @ n > 0:
+        dt3 = (np.hypot(*(a_img - E)) - np.hypot(*(A - E))) / c
+        az3 = float(np.arctan2(qy - A[1], qx - A[0]))
+        out.append((dt3, az3, np.ones(X.shape, bool), None, "edge-wall"))
     return out
 
 
@@ -268,8 +336,9 @@ def log_physics(
         Perceived walls (``p0``, ``p1``, ``normal``, ``direction``, ``length``).
     first_onset : float
         Onset of the first (diffracted) arrival, s.
-    later : list of (onset, azimuth_map)
-        The later arrivals, s and rad.
+    later : list of (onset, azimuth_map[, level_db])
+        The later arrivals, s and rad, and optionally each one's peak level
+        over the first arrival's, dB.
     loss_db : float or None
         Measured diffraction loss, band average, dB (None: not used).
     band : (f_lo, f_hi)
@@ -296,34 +365,57 @@ def log_physics(
     # only hidden cells can be supported: compute on them alone (1-D), the rest is the floor
     shape, keep = X.shape, hidden
     X, Y, psi, r_s = X[keep], Y[keep], psi[keep], r_s[keep]
-    hidden = np.ones(X.shape, dtype=bool)
+    # the diffraction's own leg x -> E must be clear of the perceived walls, and the cell
+    # out of the array's sight (behind a perceived wall or within a few cm of the edge's
+    # line of sight, where the edge's own wall is seen to end)
+    hidden = ~crosses_walls(X, Y, E[0], E[1], walls) & (
+        crosses_walls(A[0], A[1], X, Y, walls) | (psi < np.deg2rad(5.0))
+    )
     l_d = r_s + r_r
 
     freqs = np.linspace(band[0], band[1], 8)
-    paths = [_wall_paths(w, A, E, X, Y, r_s, l_d, hidden, edge, freqs, c, cfg) for w in walls]
-    # the later arrivals are assigned to predicted paths by geometric consistency: the best
-    # (arrival, path) match counts, with a floor when no path explains any arrival (the
-    # strongest later arrival need not be the specular one)
-    refl = np.full(X.shape, cfg.unexplained)
+    paths = [
+        _wall_paths(
+            w, A, E, X, Y, r_s, l_d, hidden, edge, freqs, c, cfg, [o for o in walls if o is not w]
+        )
+        for w in walls
+    ]
+    # each later arrival is assigned to the predicted path that explains it best (by
+    # geometric consistency: time difference and direction), at the cost
+    # ``unexplained`` when none does; the arrivals' factors multiply (the strongest later
+    # arrival need not be the specular one)
+    refl = np.ones(X.shape)
+    best_spec = np.zeros(X.shape)
     best_lr = np.full(X.shape, np.nan)
     best_knife = np.zeros(X.shape)
-    for onset, az_meas in later:
+    for arrival in later:
+        onset, az_meas = arrival[0], arrival[1]
+        level = arrival[2] if len(arrival) > 2 else None
         dt = onset - first_onset
+        match = np.full(X.shape, cfg.unexplained)
         for wp in paths:
-            for dt_pred, az_pred, valid, spec in wp:
-                s = np.exp(
-                    -0.5 * ((dt - dt_pred) / cfg.sigma_time) ** 2
-                    - 0.5 * (np.angle(np.exp(1j * (az_pred - az_meas))) / cfg.sigma_azimuth) ** 2
+            for dt_pred, az_pred, valid, spec, kind in wp:
+                if kind == "edge-wall" and level is not None and level > cfg.edge_wall_max_db:
+                    # the diffracted wave reflected once is no stronger than the first
+                    # arrival: a much stronger arrival is not this path
+                    continue
+                # direction errors have a heavy tail (arrivals overlapping in time bias the
+                # direction map): a robust mixture keeps the time match's support
+                d_az = np.angle(np.exp(1j * (az_pred - az_meas))) / cfg.sigma_azimuth
+                s = np.exp(-0.5 * ((dt - dt_pred) / cfg.sigma_time) ** 2) * (
+                    cfg.azimuth_outlier + (1 - cfg.azimuth_outlier) * np.exp(-0.5 * d_az**2)
                 )
                 s = np.where(valid, s, 0.0)
-                better = s > refl
-                refl = np.maximum(refl, s)
+                match = np.maximum(match, s)
+                better = s > best_spec
+                best_spec = np.maximum(best_spec, s)
                 if spec is not None:
                     # the specular path gives the loss its spreading (and knife-edge) terms
                     best_lr = np.where(better, spec[0], best_lr)
                     best_knife = np.where(better, spec[1], best_knife)
+        refl *= match
 
-    like = refl * np.exp(-0.5 * (r_s / cfg.range_scale) ** 2)
+    like = np.where(hidden, refl * np.exp(-0.5 * (r_s / cfg.range_scale) ** 2), 0.0)
     if loss_db is not None:
         have = np.isfinite(best_lr) & hidden
         pred = np.full(X.shape, np.nan)
@@ -335,6 +427,9 @@ def log_physics(
             )
         loss_term = np.where(have, np.exp(-0.5 * ((loss_db - pred) / cfg.sigma_loss) ** 2), 1.0)
         like = like * loss_term
+    # relative to the best-supported cell (what factors all cells share cancels)
+    if like.size and like.max() > 0:
+        like = like / like.max()
     out = np.zeros(shape)
     out[keep] = like
     return np.log(cfg.floor + (1.0 - cfg.floor) * out)
