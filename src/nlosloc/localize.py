@@ -22,6 +22,7 @@ from nlosloc.likelihood.physics import PhysicsConfig, log_physics
 from nlosloc.likelihood.visual import log_camera
 from nlosloc.observe import EventObservation, ObserveConfig, edge_geometry, observe_session
 from nlosloc.perception import OccupancyGrid
+from nlosloc.timing import stage
 
 RESULT_FORMAT = "nlosloc-result/1"
 METHODS = ("physics", "paper", "direct-only", "visual-only")
@@ -264,7 +265,12 @@ def auditory_log_likelihood(
 
 
 def localize(
-    session, cfg: LocalizeConfig | None = None, calibration=None, keep_beliefs=False, progress=None
+    session,
+    cfg: LocalizeConfig | None = None,
+    calibration=None,
+    keep_beliefs=False,
+    progress=None,
+    timer=None,
 ) -> LocalizeResult:
     """Localize the target through a session.
 
@@ -277,6 +283,9 @@ def localize(
     keep_beliefs : bool
         Keep each event's prior, likelihood and posterior (for figures).
     progress : callable, optional
+    timer : nlosloc.timing.StageTimer, optional
+        Adds the time of each stage: front end, perception, mapping, auditory and
+        camera likelihoods, filter (predict, update, estimate).
 
     Returns
     -------
@@ -289,10 +298,11 @@ def localize(
         calibration = default_calibration()
     # one map of the scans, built while observing the events and reused for free space
     occupancy = OccupancyGrid(resolution=cfg.observe.resolution)
-    observations = observe_session(session, cfg.observe, occupancy=occupancy)
-    grid = session_grid(session, cfg)
-    free = free_space(occupancy, grid)
-    filt = GridFilter(grid, speed=cfg.speed, free=free)
+    observations = observe_session(session, cfg.observe, occupancy=occupancy, timer=timer)
+    with stage(timer, "mapping"):
+        grid = session_grid(session, cfg)
+        free = free_space(occupancy, grid)
+        filt = GridFilter(grid, speed=cfg.speed, free=free)
     p_detect = session.p_detect if session.p_detect is not None else cfg.p_detect
     # one timeline of camera frames and sound events
     camera = cfg.method != "direct-only"
@@ -302,30 +312,35 @@ def localize(
     results = []
     for done, (t, kind, item) in enumerate(items, start=1):
         # eq. 1: the belief moves on to the observation's time
-        filt.predict(t)
+        with stage(timer, "filter"):
+            filt.predict(t)
         if kind == 0:
             # eq. 4: detection / no-detection
-            loglik = log_camera(
-                item,
-                session.pose_at(t),
-                session.max_range,
-                p_detect,
-                grid.xs,
-                grid.ys,
-                cfg.detection_sigma,
-            )
-            if loglik is not None:
-                filt.update_log(loglik)
+            with stage(timer, "camera likelihood"):
+                loglik = log_camera(
+                    item,
+                    session.pose_at(t),
+                    session.max_range,
+                    p_detect,
+                    grid.xs,
+                    grid.ys,
+                    cfg.detection_sigma,
+                )
+            with stage(timer, "camera update"):
+                if loglik is not None:
+                    filt.update_log(loglik)
             continue
         prior = filt.belief.copy() if keep_beliefs else None
         # eq. 9 (or the physics model): the event's auditory likelihood
-        loglik = (
-            None
-            if cfg.method == "visual-only"
-            else auditory_log_likelihood(item, grid, calibration, session.speed_of_sound, cfg)
-        )
-        report = filt.update_log(loglik) if loglik is not None else None
-        est = filt.estimate()
+        with stage(timer, "auditory likelihood"):
+            loglik = (
+                None
+                if cfg.method == "visual-only"
+                else auditory_log_likelihood(item, grid, calibration, session.speed_of_sound, cfg)
+            )
+        with stage(timer, "filter"):
+            report = filt.update_log(loglik) if loglik is not None else None
+            est = filt.estimate()
         results.append(
             EventResult(
                 t=item.t,

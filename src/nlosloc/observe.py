@@ -34,6 +34,7 @@ from nlosloc.perception import (
     robot_to_map,
     scan_segments,
 )
+from nlosloc.timing import stage
 
 
 @dataclass(frozen=True)
@@ -131,7 +132,9 @@ def array_centre(session, pose) -> np.ndarray:
     return robot_to_map(np.mean(session.array[:, :2], axis=0)[None, :], pose)[0]
 
 
-def observe_session(session, cfg: ObserveConfig | None = None, progress=None, occupancy=None):
+def observe_session(
+    session, cfg: ObserveConfig | None = None, progress=None, occupancy=None, timer=None
+):
     """Run the front end and tie every event to the perceived map.
 
     Parameters
@@ -143,13 +146,16 @@ def observe_session(session, cfg: ObserveConfig | None = None, progress=None, oc
     occupancy : OccupancyGrid, optional
         A map to accumulate the scans into; given, it ends holding every scan
         of the session (so the caller need not build it again).
+    timer : nlosloc.timing.StageTimer, optional
+        Adds the time of the front end and of perception.
 
     Returns
     -------
     list of EventObservation
     """
     cfg = cfg or ObserveConfig()
-    analyses = analyse_audio(session, cfg.frontend)
+    with stage(timer, "front end"):
+        analyses = analyse_audio(session, cfg.frontend)
     grid = OccupancyGrid(resolution=cfg.resolution) if occupancy is None else occupancy
     scans = sorted(session.scans, key=lambda s: s.t)
     t_lo, t_hi = session.poses[0, 0], session.poses[-1, 0]
@@ -160,22 +166,24 @@ def observe_session(session, cfg: ObserveConfig | None = None, progress=None, oc
     # (a static robot's map does not change between events)
     perceived, perceived_at = None, None
     for k, an in enumerate(analyses):
-        # every scan up to the event goes into the map
-        while nxt < len(scans) and scans[nxt].t <= an.t:
-            grid.update(scans[nxt], session.pose_at(scans[nxt].t), session.max_range)
-            nxt += 1
-        latest = scans[nxt - 1] if nxt > 0 else (scans[0] if scans else None)
-        if latest is not None and (
-            perceived is None or _moved(perceived_at, session.pose_at(latest.t), cfg)
-        ):
-            perceived = perceive(grid, range_noise=cfg.range_noise)
-            perceived_at = session.pose_at(latest.t)
-        out.append(_observe_event(session, an, perceived, latest, scans, cfg))
+        with stage(timer, "perception"):
+            # every scan up to the event goes into the map
+            while nxt < len(scans) and scans[nxt].t <= an.t:
+                grid.update(scans[nxt], session.pose_at(scans[nxt].t), session.max_range)
+                nxt += 1
+            latest = scans[nxt - 1] if nxt > 0 else (scans[0] if scans else None)
+            if latest is not None and (
+                perceived is None or _moved(perceived_at, session.pose_at(latest.t), cfg)
+            ):
+                perceived = perceive(grid, range_noise=cfg.range_noise)
+                perceived_at = session.pose_at(latest.t)
+            out.append(_observe_event(session, an, perceived, latest, scans, cfg))
         if progress:
             progress(k + 1, len(analyses))
     if occupancy is not None:
-        for sc in scans[nxt:]:
-            grid.update(sc, session.pose_at(sc.t), session.max_range)
+        with stage(timer, "mapping"):
+            for sc in scans[nxt:]:
+                grid.update(sc, session.pose_at(sc.t), session.max_range)
     return out
 
 

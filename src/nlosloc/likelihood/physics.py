@@ -236,11 +236,11 @@ def crosses_walls(px, py, qx, qy, walls, tol: float = 0.1) -> np.ndarray:
     return out
 
 
-def _wall_paths(w, A, E, X, Y, r_s, l_d, hidden, edge, freqs, c, cfg, others=()):
+def _wall_paths(w, A, E, X, Y, r_s, l_d, c, cfg, others=()):
     """The paths that reflect once off wall ``w``, predicted for every cell.
 
     Each entry is (delay after the diffraction, direction of arrival, valid,
-    (L_r, knife-edge dB) for the specular path else None, kind):
+    (L_r, P_x, P_y) for the specular path else None, kind):
 
     * specular x -> w -> A: through the array mirrored in the wall;
     * wall then edge, x -> w -> E -> A: through the cell mirrored in the wall,
@@ -253,7 +253,9 @@ def _wall_paths(w, A, E, X, Y, r_s, l_d, hidden, edge, freqs, c, cfg, others=())
       next to the edge would explain it as a specular).
 
     A path is valid where it meets the wall within its (extended) extent and
-    none of its legs crosses one of the ``others`` walls (as perceived).
+    none of its legs crosses one of the ``others`` walls (as perceived). The
+    specular entry carries ``(L_r, P_x, P_y)``, its reflection point, from which
+    the knife-edge term is computed later, on the cells that need it.
     """
     n = w.normal
     out = []
@@ -284,8 +286,7 @@ def _wall_paths(w, A, E, X, Y, r_s, l_d, hidden, edge, freqs, c, cfg, others=())
         valid[v[blocked]] = False
     l_r = np.hypot(a_img[0] - X, a_img[1] - Y)
     az = np.arctan2(py - A[1], px - A[0])
-    knife = _knife_edge_db(px, py, X, Y, edge, freqs, c, valid & hidden)
-    out.append(((l_r - l_d) / c, az, valid, (l_r, knife), "specular"))
+    out.append(((l_r - l_d) / c, az, valid, (l_r, px, py), "specular"))
     # wall then edge: x' (x mirrored) -> E crosses the wall
     side = (X - w.p0[0]) * n[0] + (Y - w.p0[1]) * n[1]
     xi, yi = X - 2 * side * n[0], Y - 2 * side * n[1]
@@ -368,17 +369,19 @@ def log_physics(
     # the diffraction's own leg x -> E must be clear of the perceived walls, and the cell
     # out of the array's sight (behind a perceived wall or within a few cm of the edge's
     # line of sight, where the edge's own wall is seen to end)
-    hidden = ~crosses_walls(X, Y, E[0], E[1], walls) & (
+    ok = ~crosses_walls(X, Y, E[0], E[1], walls) & (
         crosses_walls(A[0], A[1], X, Y, walls) | (psi < np.deg2rad(5.0))
     )
+    # from here on only the cells that can hold the target (1-D)
+    keep[keep] = ok
+    X, Y, psi, r_s = X[ok], Y[ok], psi[ok], r_s[ok]
+    hidden = np.ones(X.shape, dtype=bool)
     l_d = r_s + r_r
 
     freqs = np.linspace(band[0], band[1], 8)
+    others = [[o for o in walls if o is not w] for w in walls]
     paths = [
-        _wall_paths(
-            w, A, E, X, Y, r_s, l_d, hidden, edge, freqs, c, cfg, [o for o in walls if o is not w]
-        )
-        for w in walls
+        _wall_paths(w, A, E, X, Y, r_s, l_d, c, cfg, o) for w, o in zip(walls, others, strict=True)
     ]
     # each later arrival is assigned to the predicted path that explains it best (by
     # geometric consistency: time difference and direction), at the cost
@@ -387,38 +390,64 @@ def log_physics(
     refl = np.ones(X.shape)
     best_spec = np.zeros(X.shape)
     best_lr = np.full(X.shape, np.nan)
-    best_knife = np.zeros(X.shape)
+    best_wall = np.full(X.shape, -1)
+    near_z = np.full(X.shape, np.inf)
+    near_lr = np.full(X.shape, np.nan)
+    near_wall = np.full(X.shape, -1)
     for arrival in later:
         onset, az_meas = arrival[0], arrival[1]
         level = arrival[2] if len(arrival) > 2 else None
         dt = onset - first_onset
         match = np.full(X.shape, cfg.unexplained)
-        for wp in paths:
+        for w_i, wp in enumerate(paths):
             for dt_pred, az_pred, valid, spec, kind in wp:
                 if kind == "edge-wall" and level is not None and level > cfg.edge_wall_max_db:
                     # the diffracted wave reflected once is no stronger than the first
                     # arrival: a much stronger arrival is not this path
                     continue
+                z_t = (dt - np.broadcast_to(dt_pred, X.shape)) / cfg.sigma_time
+                if spec is not None:
+                    # the specular nearest in delay, for cells no path explains well
+                    nearer = valid & (np.abs(z_t) < near_z)
+                    near_z[nearer] = np.abs(z_t[nearer])
+                    near_lr[nearer] = spec[0][nearer]
+                    near_wall[nearer] = w_i
+                # only cells within 6 sigma of the path's delay can match (1-D)
+                i = np.flatnonzero(valid & (np.abs(z_t) < 6.0))
+                if len(i) == 0:
+                    continue
                 # direction errors have a heavy tail (arrivals overlapping in time bias the
                 # direction map): a robust mixture keeps the time match's support
-                d_az = np.angle(np.exp(1j * (az_pred - az_meas))) / cfg.sigma_azimuth
-                s = np.exp(-0.5 * ((dt - dt_pred) / cfg.sigma_time) ** 2) * (
+                a_p = np.broadcast_to(az_pred, X.shape)[i]
+                d_az = np.angle(np.exp(1j * (a_p - az_meas))) / cfg.sigma_azimuth
+                s = np.exp(-0.5 * z_t[i] ** 2) * (
                     cfg.azimuth_outlier + (1 - cfg.azimuth_outlier) * np.exp(-0.5 * d_az**2)
                 )
-                s = np.where(valid, s, 0.0)
-                match = np.maximum(match, s)
-                better = s > best_spec
-                best_spec = np.maximum(best_spec, s)
+                match[i] = np.maximum(match[i], s)
+                better = s > best_spec[i]
+                best_spec[i] = np.maximum(best_spec[i], s)
                 if spec is not None:
                     # the specular path gives the loss its spreading (and knife-edge) terms
-                    best_lr = np.where(better, spec[0], best_lr)
-                    best_knife = np.where(better, spec[1], best_knife)
+                    j = i[better]
+                    best_lr[j] = spec[0][j]
+                    best_wall[j] = w_i
         refl *= match
 
     like = np.where(hidden, refl * np.exp(-0.5 * (r_s / cfg.range_scale) ** 2), 0.0)
+    # where no specular explains an arrival, the loss is predicted for the one nearest in
+    # delay (the measured loss is still that of a reflection)
+    fallback = np.isnan(best_lr) & np.isfinite(near_lr)
+    best_lr[fallback] = near_lr[fallback]
+    best_wall[fallback] = near_wall[fallback]
     if loss_db is not None:
         have = np.isfinite(best_lr) & hidden
         pred = np.full(X.shape, np.nan)
+        best_knife = np.zeros(X.shape)
+        for w_i, wp in enumerate(paths):
+            on = have & (best_wall == w_i)
+            if on.any():
+                _, px, py = wp[0][3]
+                best_knife += _knife_edge_db(px, py, X, Y, edge, freqs, c, on)
         if have.any():
             pred[have] = (
                 tabulated_loss(psi[have], r_s[have], r_r, edge.wedge_angle, theta_r, band, c)
