@@ -104,14 +104,12 @@ def test_bad_input_is_rejected(kwargs, exc, match):
         crosscheck_ism(**kwargs)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="known bug in paths._trace_images: when source and receiver lie on one ray from a "
-    "concave corner, the order-2 corner image's reflection point is the corner itself, which "
-    "sits on the other face's line, so the front-side test (<= 1e-9 m) drops the path; "
-    "pyroomacoustics' ShoeBox keeps it (25 vs our 24 at order 3)",
-)
 def test_path_through_a_concave_corner():
-    # source (1, 1) and receiver (2, 2) lie on the diagonal through the corner (0, 0)
+    # source (1, 1) and receiver (2, 2) lie on the diagonal through the corner (0, 0): the
+    # order-2 corner path reflects at the corner itself (it was once dropped)
     r = crosscheck_ism("shoebox", order=3, source=(1.0, 1.0), receiver=(2.0, 2.0))
     assert r["n_unmatched_pra"] == 0
+    assert r["n_unmatched_ours"] == 0
+    assert r["n_matched"] == 25
+    assert r["paths_max_dt_samples"] <= 0.1
+    assert r["paths_max_dlevel_db"] <= 0.5

@@ -141,6 +141,18 @@ def _cross_face(world: World, f: int, p, q):
     return p + s * d
 
 
+def _at_corner(world: World, f: int, p, tol: float = 1e-9) -> bool:
+    """Whether ``p`` is an end of face ``f`` (a reflection point in a concave corner).
+
+    A path into a concave corner reflects off both faces at the corner itself
+    (a corner reflector): its second reflection point lies on the first face's
+    line, yet the path is real.
+    """
+    p = np.asarray(p, float)
+    ends = (world.faces_a[f], world.faces_b[f])
+    return any(float(np.hypot(*(p - e))) < tol for e in ends)
+
+
 def _legs_clear(world: World, points) -> bool:
     """Whether every leg of a plan polyline is unobstructed."""
     return not any(world.blocked(points[i], points[i + 1]) for i in range(len(points) - 1))
@@ -156,7 +168,11 @@ def _trace_images(world: World, images, faces, receiver):
     target = receiver
     for img, f in zip(images[:0:-1], faces[::-1], strict=True):
         if _front(world, f, target) <= 1e-9:
-            return None
+            if not _at_corner(world, f, target):
+                return None
+            # into a concave corner: both reflections happen at the corner
+            pts.append(target)
+            continue
         hit = _cross_face(world, f, target, img)
         if hit is None:
             return None
