@@ -166,13 +166,17 @@ def _trace_images(world: World, images, faces, receiver):
     """
     pts = [receiver]
     target = receiver
+    prev = None
     for img, f in zip(images[:0:-1], faces[::-1], strict=True):
         if _front(world, f, target) <= 1e-9:
-            if not _at_corner(world, f, target):
+            # into a concave corner both reflections happen at the corner; the two orders
+            # of its faces are one path, kept once
+            if prev is None or f < prev or not _at_corner(world, f, target):
                 return None
-            # into a concave corner: both reflections happen at the corner
             pts.append(target)
+            prev = f
             continue
+        prev = f
         hit = _cross_face(world, f, target, img)
         if hit is None:
             return None
