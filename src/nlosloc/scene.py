@@ -371,14 +371,19 @@ def load_scene(spec: str | Path) -> Scene:
     Parameters
     ----------
     spec : str or Path
-        A TOML file, a built-in scene name, or ``NAME:K`` to place the target
-        at numbered position K of the scene.
+        A TOML file, a built-in scene name, ``NAME:K`` to place the target
+        at numbered position K of the scene, or ``rooms:K[@SEED]`` for a
+        procedurally generated room (:mod:`nlosloc.rooms`).
 
     Returns
     -------
     Scene
     """
     spec = str(spec)
+    if spec.startswith("rooms:") and not Path(spec).exists():
+        from nlosloc.rooms import room_from_spec
+
+        return room_from_spec(spec)
     position = None
     base_dir = Path.cwd()
     p = Path(spec)

@@ -1,0 +1,366 @@
+"""Summaries, tables and plots of the benchmark suites (:mod:`nlosloc.suites`).
+
+Everything here is a pure function of the case results that
+:func:`nlosloc.suites.run_case` returns, so a summary can be recomputed from
+a saved JSON file.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def _stats(errors) -> dict:
+    """Median, mean and 90th percentile of finite errors, m, and their count."""
+    e = np.asarray([x for x in errors if np.isfinite(x)], float)
+    if len(e) == 0:
+        return {"n": 0, "median_m": float("nan"), "mean_m": float("nan"), "p90_m": float("nan")}
+    return {
+        "n": int(len(e)),
+        "median_m": float(np.median(e)),
+        "mean_m": float(np.mean(e)),
+        "p90_m": float(np.percentile(e, 90)),
+    }
+
+
+def _binned(rows, key: str, edges) -> list[dict]:
+    """Median error per bin of ``key`` (NLOS angle or SNR)."""
+    out = []
+    for lo, hi in zip(edges[:-1], edges[1:], strict=True):
+        e = [r["error_m"] for r in rows if lo <= r[key] < hi and np.isfinite(r["error_m"])]
+        out.append(
+            {
+                "lo": lo,
+                "hi": hi,
+                "n": len(e),
+                "median_m": float(np.median(e)) if e else float("nan"),
+            }
+        )
+    return out
+
+
+def _last_click(results, method: str) -> list[float]:
+    """Per case, the error of the method's last event (the estimate after the last click)."""
+    out = []
+    for r in results:
+        rows = [e for e in r["events"] if e["method"] == method]
+        if rows:
+            out.append(rows[-1]["error_m"])
+    return out
+
+
+def summarize(
+    results: list[dict],
+    angle_bins=(-90.0, 0.0, 20.0, 40.0, 60.0, 90.0),
+    snr_bins=(0.0, 15.0, 20.0, 25.0, 30.0, 60.0),
+) -> dict:
+    """Accuracy per suite and method, decisions, direction finding and time per stage.
+
+    Parameters
+    ----------
+    results : list of dict
+        What :func:`nlosloc.suites.run_case` returned for each case.
+    angle_bins, snr_bins : sequences of float
+        Bin edges of the NLOS angle (deg) and first-arrival SNR (dB).
+
+    Returns
+    -------
+    dict
+        ``suites``: per suite, ``methods`` (error statistics per event and after the
+        last click, misses and gross errors, error against NLOS angle and SNR),
+        ``decisions`` (LOS/NLOS accuracy), ``doa`` (RMS errors beside the CRB) and
+        ``cases``; ``timing``: per method, mean seconds per stage per event and
+        per camera frame.
+    """
+    suites: dict = {}
+    for r in results:
+        suites.setdefault(r["case"]["suite"], []).append(r)
+    out = {"suites": {}, "timing": _timing(results)}
+    for name, rs in suites.items():
+        methods = sorted({e["method"] for r in rs for e in r["events"]}, key=_method_order)
+        per = {}
+        for m in methods:
+            rows = [e for r in rs for e in r["events"] if e["method"] == m]
+            clicks = sum(r["clicks"] for r in rs)
+            found = {(i, e["click"]) for i, r in enumerate(rs) for e in r["events"]}
+            found = {x for x in found if x[1] is not None}
+            nlos = [e for e in rows if e["truth_los"] is False]
+            per[m] = {
+                **_stats([e["error_m"] for e in rows]),
+                "nlos": _stats([e["error_m"] for e in nlos]),
+                "los": _stats([e["error_m"] for e in rows if e["truth_los"]]),
+                "last_click": _stats(_last_click(rs, m)),
+                "clicks": clicks,
+                "missed_clicks": clicks - len(found),
+                "gross_fraction": float(np.mean([e["error_m"] > 1.0 for e in rows]))
+                if rows
+                else float("nan"),
+                "by_nlos_angle": _binned(
+                    [e for e in rows if np.isfinite(e["nlos_angle_deg"])],
+                    "nlos_angle_deg",
+                    angle_bins,
+                ),
+                "by_snr": _binned(
+                    [e for e in rows if np.isfinite(e["snr_db"])], "snr_db", snr_bins
+                ),
+            }
+        ref = [e for r in rs for e in r["events"] if e["method"] == methods[0]]
+        judged = [e for e in ref if e["truth_los"] is not None]
+        out["suites"][name] = {
+            "cases": len(rs),
+            "methods": per,
+            "decisions": {
+                "n": len(judged),
+                "accuracy": float(np.mean([(e["kind"] == "los") == e["truth_los"] for e in judged]))
+                if judged
+                else float("nan"),
+            },
+            "doa": _doa([d for r in rs for d in r["doa"]]),
+        }
+    return out
+
+
+def _method_order(m: str) -> int:
+    order = ("physics", "paper", "direct-only", "visual-only")
+    return order.index(m) if m in order else len(order)
+
+
+def _doa(rows: list[dict]) -> list[dict]:
+    """RMS direction error per arrival rank and finder, with the median CRB (deg)."""
+    out = []
+    for j in (1, 2):
+        sel = [d for d in rows if d["arrival"] == j]
+        if not sel:
+            continue
+        entry = {
+            "arrival": j,
+            "n": len(sel),
+            "crb_deg": float(np.median([d["crb_deg"] for d in sel])),
+        }
+        for key in sorted(k for k in sel[0] if k.endswith("_deg") and k != "crb_deg"):
+            e = np.array([d[key] for d in sel], float)
+            entry[key.removesuffix("_deg") + "_rms_deg"] = float(np.sqrt(np.mean(e**2)))
+        out.append(entry)
+    return out
+
+
+def _timing(results: list[dict]) -> dict:
+    """Mean seconds per stage, per sound event and per camera frame, for each method."""
+    frame_stages = ("camera likelihood", "camera update")
+    acc: dict = {}
+    for r in results:
+        for m, t in r["timing"].items():
+            a = acc.setdefault(m, {"events": 0, "frames": 0, "total_s": 0.0, "stages": {}})
+            a["events"] += t["events"]
+            a["frames"] += t["frames"]
+            a["total_s"] += t["total_s"]
+            for k, v in t["stages"].items():
+                a["stages"][k] = a["stages"].get(k, 0.0) + v["seconds"]
+    out = {}
+    for m, a in acc.items():
+        ev = max(a["events"], 1)
+        fr = max(a["frames"], 1)
+        out[m] = {
+            "events": a["events"],
+            "frames": a["frames"],
+            "per_event_ms": {
+                k: 1e3 * v / ev for k, v in a["stages"].items() if k not in frame_stages
+            },
+            "per_frame_ms": {k: 1e3 * v / fr for k, v in a["stages"].items() if k in frame_stages},
+            "total_s": a["total_s"],
+        }
+    return out
+
+
+def _fmt(x, digits: int = 2) -> str:
+    return "–" if x is None or not np.isfinite(x) else f"{x:.{digits}f}"
+
+
+def accuracy_rows(summary: dict) -> list[tuple]:
+    """One row per (suite, method): the table's cells as strings."""
+    rows = []
+    for name, s in summary["suites"].items():
+        for m, v in s["methods"].items():
+            rows.append(
+                (
+                    name,
+                    m,
+                    str(v["n"]),
+                    _fmt(v["median_m"]),
+                    _fmt(v["mean_m"]),
+                    _fmt(v["p90_m"]),
+                    _fmt(v["last_click"]["median_m"]),
+                    f"{v['missed_clicks']}/{v['clicks']}",
+                    _fmt(100 * v["gross_fraction"], 0),
+                    _fmt(100 * s["decisions"]["accuracy"], 0),
+                )
+            )
+    return rows
+
+
+ACCURACY_COLUMNS = (
+    "suite",
+    "method",
+    "events",
+    "median (m)",
+    "mean (m)",
+    "p90 (m)",
+    "after last click, median (m)",
+    "missed clicks",
+    "> 1 m (%)",
+    "LOS/NLOS right (%)",
+)
+
+
+def doa_rows(summary: dict) -> list[tuple]:
+    """One row per (suite, arrival rank): RMS error of each direction finder and the CRB."""
+    rows = []
+    for name, s in summary["suites"].items():
+        for d in s["doa"]:
+            rows.append(
+                (
+                    name,
+                    str(d["arrival"]),
+                    str(d["n"]),
+                    _fmt(d.get("ours_rms_deg")),
+                    _fmt(d.get("pra-SRP_rms_deg")),
+                    _fmt(d.get("pra-NormMUSIC_rms_deg")),
+                    _fmt(d["crb_deg"], 3),
+                )
+            )
+    return rows
+
+
+DOA_COLUMNS = (
+    "suite",
+    "arrival",
+    "n",
+    "ours RMS (deg)",
+    "pra SRP RMS (deg)",
+    "pra NormMUSIC RMS (deg)",
+    "CRB median (deg)",
+)
+
+
+def timing_rows(summary: dict) -> list[tuple]:
+    """One row per method: ms per event per stage, and per camera frame."""
+    stages = ("front end", "perception", "auditory likelihood", "filter", "mapping")
+    rows = []
+    for m, t in sorted(summary["timing"].items(), key=lambda kv: _method_order(kv[0])):
+        pe = t["per_event_ms"]
+        rows.append(
+            (
+                m,
+                *(_fmt(pe.get(k, 0.0), 1) for k in stages),
+                _fmt(sum(pe.values()), 1),
+                _fmt(sum(t["per_frame_ms"].values()), 2),
+            )
+        )
+    return rows
+
+
+TIMING_COLUMNS = (
+    "method",
+    "front end (ms/event)",
+    "perception",
+    "auditory likelihood",
+    "filter",
+    "mapping",
+    "all (ms/event)",
+    "camera (ms/frame)",
+)
+
+
+def markdown_table(columns, rows) -> str:
+    """A GitHub Markdown table."""
+    lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def plot_suites(results: list[dict], summary: dict, out_dir) -> list:
+    """Error CDF per method (one panel per suite), error against NLOS angle, time per stage.
+
+    Returns the paths written.
+    """
+    from pathlib import Path
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    written = []
+    names = list(summary["suites"])
+    fig, axes = plt.subplots(1, len(names), figsize=(4 * len(names), 3.6), squeeze=False)
+    for ax, name in zip(axes[0], names, strict=True):
+        for m in summary["suites"][name]["methods"]:
+            e = np.sort(
+                [
+                    x["error_m"]
+                    for r in results
+                    if r["case"]["suite"] == name
+                    for x in r["events"]
+                    if x["method"] == m and np.isfinite(x["error_m"])
+                ]
+            )
+            if len(e):
+                ax.step(e, np.arange(1, len(e) + 1) / len(e), where="post", label=m)
+        ax.set_xscale("log")
+        ax.set_xlim(0.01, 10)
+        ax.set_title(name)
+        ax.set_xlabel("error per event (m)")
+        ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel("fraction of events")
+    axes[0][-1].legend(fontsize=8)
+    fig.tight_layout()
+    p = out_dir / "error_cdf.png"
+    fig.savefig(p, dpi=110)
+    plt.close(fig)
+    written.append(p)
+
+    fig, ax = plt.subplots(figsize=(6, 4))
+    methods = sorted(
+        {m for s in summary["suites"].values() for m in s["methods"]}, key=_method_order
+    )
+    for m in methods:
+        pts = [
+            (x["nlos_angle_deg"], x["error_m"])
+            for r in results
+            for x in r["events"]
+            if x["method"] == m and np.isfinite(x["nlos_angle_deg"]) and np.isfinite(x["error_m"])
+        ]
+        if pts:
+            a, e = np.array(pts).T
+            ax.scatter(a, e, s=8, alpha=0.5, label=m)
+    ax.set_yscale("log")
+    ax.set_xlabel("NLOS angle (deg; negative: in view)")
+    ax.set_ylabel("error per event (m)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    p = out_dir / "error_vs_nlos_angle.png"
+    fig.savefig(p, dpi=110)
+    plt.close(fig)
+    written.append(p)
+
+    fig, ax = plt.subplots(figsize=(7, 3.6))
+    timing = summary["timing"]
+    ms = [m for m in methods if m in timing]
+    stages = sorted({k for m in ms for k in timing[m]["per_event_ms"]})
+    bottom = np.zeros(len(ms))
+    for k in stages:
+        v = np.array([timing[m]["per_event_ms"].get(k, 0.0) for m in ms])
+        ax.bar(ms, v, bottom=bottom, label=k)
+        bottom += v
+    ax.axhline(30.0, color="k", ls="--", lw=1)
+    ax.set_ylabel("ms per sound event")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    p = out_dir / "time_per_stage.png"
+    fig.savefig(p, dpi=110)
+    plt.close(fig)
+    written.append(p)
+    return written
