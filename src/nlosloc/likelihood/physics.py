@@ -27,12 +27,10 @@ ray; the loss cue and a second viewpoint (the robot moving) carry the range.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
 
 import numpy as np
-from scipy.interpolate import RegularGridInterpolator
 
-from nlosloc.propagation.btm import WedgeGeometry, btm_transfer_function
+from nlosloc.likelihood.losstable import tabulated_loss
 
 
 @dataclass(frozen=True)
@@ -118,49 +116,6 @@ def receiver_angle(origin, edge: EdgeGeometry) -> tuple[float, float]:
     half_solid = 0.5 * (2 * np.pi - edge.wedge_angle)
     theta_r = edge.wedge_angle - (alpha - half_solid)
     return theta_r, max(theta_r - np.pi, 1e-3)
-
-
-@lru_cache(maxsize=16)
-def _loss_table(wedge_angle: float, theta_r: float, c: float):
-    """BTM loss (dB) over NLOS angle, distance parameter L and frequency (250 Hz steps)."""
-    psi_max = max(theta_r - np.pi, 2e-3)
-    psis = np.linspace(1e-3, psi_max - 1e-3, 30)
-    ells = np.geomspace(0.2, 6.0, 5)
-    freqs = np.arange(250.0, 20001.0, 250.0)
-    table = np.empty((len(psis), len(ells), len(freqs)))
-    for j, ell in enumerate(ells):
-        r = 2.0 * ell  # r_s = r_r = 2 L gives L = r_s r_r / (r_s + r_r)
-        for i, psi in enumerate(psis):
-            g = WedgeGeometry(r, theta_r - np.pi - psi, r, theta_r, 0.0, wedge_angle)
-            h = btm_transfer_function(g, freqs, c, duration=0.01, step=5e-6)
-            table[i, j] = -20 * np.log10(np.abs(h) * 2 * r)
-    return psis, ells, freqs, table
-
-
-def tabulated_loss(psi, r_s, r_r, wedge_angle: float, theta_r: float, band, c: float):
-    """BTM diffraction loss relative to free field over the same path, dB (band average).
-
-    Interpolated in a table over the NLOS angle ``psi`` and the distance
-    parameter L = r_s r_r / (r_s + r_r) (on which the loss depends, far from the
-    edge, through kL), averaged over the table's frequencies within ``band``.
-    The table (BTM, cached per wedge and receiver angle to 5 degrees) does not
-    depend on the band, so every event's own band reuses it.
-    """
-    step = np.deg2rad(5.0)
-    psis, ells, freqs, table = _loss_table(
-        round(float(wedge_angle), 6),
-        min(round(float(theta_r) / step) * step, float(wedge_angle) - 1e-3),
-        float(c),
-    )
-    sel = (freqs >= band[0]) & (freqs <= band[1])
-    if not sel.any():
-        sel = np.abs(freqs - 0.5 * (band[0] + band[1])) == np.min(np.abs(freqs - np.mean(band)))
-    interp = RegularGridInterpolator(
-        (psis, np.log(ells)), table[:, :, sel].mean(axis=2), bounds_error=False, fill_value=None
-    )
-    ell = np.asarray(r_s) * r_r / (np.asarray(r_s) + r_r)
-    pts = np.stack([np.broadcast_to(psi, ell.shape), np.log(np.maximum(ell, 1e-3))], axis=-1)
-    return interp(pts)
 
 
 def _knife_edge_db(px, py, X, Y, edge: EdgeGeometry, freqs, c: float, mask):
