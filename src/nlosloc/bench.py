@@ -293,16 +293,17 @@ def bench_frontend(positions=range(1, 10), snrs=(None, 20.0, 10.0), seeds=(0, 1)
 
 
 def tables(part: str, res) -> list:
-    """Rich tables of a bench result (``part``: simulate, frontend or doa)."""
-    from rich.table import Table
+    """Tables of a bench result (``part``: simulate, frontend or doa).
+
+    Returns
+    -------
+    list of (title, columns, rows)
+        Cells as strings (see :func:`rich_table` and
+        :func:`nlosloc.benchreport.markdown_table`).
+    """
 
     def table(title, cols, rows):
-        t = Table(title=title)
-        for c in cols:
-            t.add_column(c, justify="right")
-        for r in rows:
-            t.add_row(*r)
-        return t
+        return (title, tuple(cols), [tuple(r) for r in rows])
 
     def timing_row(key, r):
         return (
@@ -369,16 +370,6 @@ def tables(part: str, res) -> list:
                 ],
             )
         ]
-    if part == "localize":
-        summ = res["summary"]
-        groups = list(next(iter(summ.values())).keys())
-        return [
-            table(
-                "median error after the last click (m)",
-                ("method", *groups),
-                [(m, *(f"{summ[m][g]:.2f}" for g in groups)) for m in summ],
-            )
-        ]
     return [
         table(
             "direction finders on the same arrival windows",
@@ -399,61 +390,13 @@ def tables(part: str, res) -> list:
     ]
 
 
-def bench_localize(
-    positions=range(1, 10), seeds=(0, 1, 2), corridor_seeds=(0, 1), progress=None
-) -> dict:
-    """Localization error after each click, physics and paper, on the chamber and the corridor.
+def rich_table(title: str, cols, rows):
+    """A rich table of string cells."""
+    from rich.table import Table
 
-    Returns
-    -------
-    dict
-        ``rows``: one per (scene, position, seed, method) with the errors after
-        each click (m) and the seconds taken; ``summary``: medians per group.
-    """
-    from nlosloc.localize import LocalizeConfig, errors_against_truth, localize
-
-    jobs = [(f"chamber:{k}", k, s) for k in positions for s in seeds]
-    jobs += [("corridor", 0, s) for s in corridor_seeds]
-    rows = []
-    for done, (spec, k, seed) in enumerate(jobs, start=1):
-        scene = dataclasses.replace(load_scene(spec), seed=seed)
-        sim = simulate(scene)
-        for method in ("physics", "paper"):
-            t = time.perf_counter()
-            res = localize(sim.session, LocalizeConfig(method=method))
-            dt = time.perf_counter() - t
-            errs = errors_against_truth(res, sim.session.truth)
-            rows.append(
-                {
-                    "scene": spec.split(":")[0],
-                    "position": k,
-                    "seed": seed,
-                    "method": method,
-                    "errors": errs,
-                    "events": len(res.events),
-                    "clicks": len(sim.events),
-                    "seconds": dt,
-                }
-            )
-        if progress:
-            progress(done, len(jobs))
-
-    def med(sel):
-        v = [r["errors"][-1] for r in rows if sel(r) and r["errors"]]
-        return float(np.nanmedian(v)) if v else float("nan")
-
-    summary = {}
-    for m in ("physics", "paper"):
-        summary[m] = {
-            "chamber NLOS (2-9)": med(
-                lambda r, m=m: r["method"] == m and r["scene"] == "chamber" and r["position"] > 1
-            ),
-            "chamber severe (7-9)": med(
-                lambda r, m=m: r["method"] == m and r["position"] >= 7 and r["scene"] == "chamber"
-            ),
-            "chamber LOS (1)": med(
-                lambda r, m=m: r["method"] == m and r["position"] == 1 and r["scene"] == "chamber"
-            ),
-            "corridor": med(lambda r, m=m: r["method"] == m and r["scene"] == "corridor"),
-        }
-    return {"rows": rows, "summary": summary}
+    t = Table(title=title)
+    for c in cols:
+        t.add_column(c, justify="right")
+    for r in rows:
+        t.add_row(*r)
+    return t

@@ -146,7 +146,7 @@ def _doa(rows: list[dict]) -> list[dict]:
 
 def _timing(results: list[dict]) -> dict:
     """Mean seconds per stage, per sound event and per camera frame, for each method."""
-    frame_stages = ("camera likelihood", "camera update")
+    frame_stages = ("camera predict", "camera likelihood", "camera update")
     acc: dict = {}
     for r in results:
         for m, t in r["timing"].items():

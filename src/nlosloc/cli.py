@@ -119,24 +119,40 @@ def _parser() -> argparse.ArgumentParser:
 
     b = sub.add_parser(
         "bench",
-        help="measure speed and accuracy (simulator, front end, direction finders)",
-        description="simulate: time the built-in chamber session (8 mics, 3 clicks, 2 s at "
-        "48 kHz) and how it grows with the reflection order and the number of microphones. "
-        "frontend: direction and onset errors of the first two arrivals on the chamber at the "
-        "scene's SNR, 20 dB and 10 dB, beside the Cramér-Rao bound. doa: our SRP-PHAT against "
-        "pyroomacoustics' SRP and NormMUSIC on the same arrival windows.",
-        epilog="example: nlosloc bench --only frontend,doa --json bench.json",
+        help="measure accuracy and speed against baselines and peers",
+        description="suites: localization error per sound event of physics, paper, "
+        "direct-only and visual-only on the same simulated sessions (chamber, corridor, noisy, "
+        "los, rooms), LOS/NLOS decisions, direction of arrival beside the Cramér-Rao bound and "
+        "pyroomacoustics' SRP / NormMUSIC, time per stage. speed: time per stage per sound "
+        "event and camera frame as the grid (8-24 m) and the array (4-16 mics) grow, with "
+        "peak memory. crosscheck: our image sources against pyroomacoustics' ISM. simulate: "
+        "the simulator's time. frontend: direction and onset errors of the first two arrivals "
+        "at the scene's SNR, 20 dB and 10 dB. doa: direction finders on the same windows. "
+        "For the speed targets, run on one core: taskset -c 0 nlosloc bench ...",
+        epilog="examples:\n  nlosloc bench --json bench.json --markdown bench.md --plots figs\n"
+        "  nlosloc bench --only suites --suites chamber,rooms --jobs 2\n"
+        "  nlosloc bench --only suites --dask tcp://scheduler:8786",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     b.add_argument(
         "--only",
-        default="simulate",
-        help="comma-separated: simulate, frontend, doa (default: simulate)",
+        default="suites,speed,crosscheck,simulate,frontend,doa",
+        help="comma-separated parts (default: all): suites, speed, crosscheck, simulate, "
+        "frontend, doa",
     )
-    b.add_argument("--repeat", type=int, default=3, help="runs per configuration (best kept)")
-    b.add_argument("--scene", default="chamber", help="scene to time (default: chamber)")
     b.add_argument(
-        "--json", type=Path, default=None, help="also write the figures to this JSON file"
+        "--suites",
+        default="chamber,corridor,noisy,los,rooms",
+        help="comma-separated suites for the suites part (default: all)",
     )
+    b.add_argument("--quick", action="store_true", help="a small subset of every suite")
+    b.add_argument("--jobs", type=int, default=1, help="cases run in parallel (default 1)")
+    b.add_argument("--dask", default=None, help="run the cases on this Dask scheduler address")
+    b.add_argument("--repeat", type=int, default=3, help="runs per configuration (best kept)")
+    b.add_argument("--scene", default="chamber", help="scene the simulate part times")
+    b.add_argument("--json", type=Path, default=None, help="write every figure to this JSON file")
+    b.add_argument("--markdown", type=Path, default=None, help="write the tables as Markdown")
+    b.add_argument("--plots", type=Path, default=None, help="folder for the figures")
     return p
 
 
@@ -441,35 +457,72 @@ def _cmd_bench(args) -> int:
     import json
 
     from rich.console import Console
-    from rich.progress import Progress
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
 
-    from nlosloc import bench
+    from nlosloc import bench, benchrun
+    from nlosloc.benchreport import markdown_table, plot_suites
+    from nlosloc.parallel import JobError
+    from nlosloc.suites import suite_names
 
+    parts_all = ("suites", "speed", "crosscheck", "simulate", "frontend", "doa")
     if args.repeat < 1:
         raise NlosError(f"--repeat: expected a positive integer, got {args.repeat}")
+    if args.jobs < 1:
+        raise NlosError(f"--jobs: expected a positive integer, got {args.jobs}")
     parts = [p.strip() for p in args.only.split(",") if p.strip()]
-    unknown = set(parts) - {"simulate", "frontend", "doa", "localize"}
-    if not parts or unknown:
-        raise NlosError(f"--only: expected simulate, frontend, doa or localize, got {args.only!r}")
+    if not parts or set(parts) - set(parts_all):
+        raise NlosError(f"--only: expected some of {', '.join(parts_all)}, got {args.only!r}")
+    suites = [x.strip() for x in args.suites.split(",") if x.strip()]
+    if not suites or set(suites) - set(suite_names()):
+        raise NlosError(
+            f"--suites: expected some of {', '.join(suite_names())}, got {args.suites!r}"
+        )
     console = Console(width=max(Console().width, 110))
-    results = {}
+    results, md = {}, ["# nlosloc bench", ""]
     for part in parts:
-        with Progress(console=console, transient=True) as bar:
+        columns = (*Progress.get_default_columns()[:1], BarColumn(), MofNCompleteColumn())
+        with Progress(*columns, TimeElapsedColumn(), console=console, transient=True) as bar:
             task = bar.add_task(f"bench {part}", total=None)
 
             def tick(d, t, task=task, bar=bar):
                 bar.update(task, completed=d, total=t)
 
-            if part == "simulate":
-                results[part] = bench.bench_simulate(args.scene, repeat=args.repeat, progress=tick)
+            if part == "suites":
+                try:
+                    r = benchrun.bench_suites(
+                        suites, args.quick, jobs=args.jobs, dask=args.dask, progress=tick
+                    )
+                except JobError as e:
+                    if isinstance(e.__cause__, NlosError):
+                        raise NlosError(f"bench case {e.item!r}: {e.__cause__}") from e
+                    raise
+            elif part == "speed":
+                r = benchrun.bench_speed(progress=tick)
+            elif part == "crosscheck":
+                r = benchrun.bench_crosscheck(progress=tick)
+            elif part == "simulate":
+                r = bench.bench_simulate(args.scene, repeat=args.repeat, progress=tick)
             elif part == "frontend":
-                results[part] = bench.bench_frontend(progress=tick)
-            elif part == "localize":
-                results[part] = bench.bench_localize(progress=tick)
+                r = bench.bench_frontend(progress=tick)
             else:
-                results[part] = bench.bench_doa(progress=tick)
-        for table in bench.tables(part, results[part]):
-            console.print(table)
+                r = bench.bench_doa(progress=tick)
+        results[part] = r
+        made = (
+            benchrun.tables(part, r)
+            if part in ("suites", "speed", "crosscheck")
+            else (bench.tables(part, r))
+        )
+        md += [f"## {part}", ""]
+        for title, cols, rows in made:
+            console.print(bench.rich_table(title, cols, rows))
+            md += [f"**{title}**", "", markdown_table(cols, rows), ""]
+    if args.plots and "suites" in results:
+        r = results["suites"]
+        for p in plot_suites(r["results"], r["summary"], args.plots):
+            console.print(f"wrote {p}")
+    if args.markdown:
+        args.markdown.write_text("\n".join(md))
+        console.print(f"wrote {args.markdown}")
     if args.json:
         args.json.write_text(json.dumps(results, indent=2, default=str))
         console.print(f"wrote {args.json}")

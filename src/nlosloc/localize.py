@@ -271,6 +271,7 @@ def localize(
     keep_beliefs=False,
     progress=None,
     timer=None,
+    observed=None,
 ) -> LocalizeResult:
     """Localize the target through a session.
 
@@ -284,8 +285,13 @@ def localize(
         Keep each event's prior, likelihood and posterior (for figures).
     progress : callable, optional
     timer : nlosloc.timing.StageTimer, optional
-        Adds the time of each stage: front end, perception, mapping, auditory and
-        camera likelihoods, filter (predict, update, estimate).
+        Adds the time of each stage: front end, perception, mapping, auditory
+        likelihood and filter (predict, update, estimate) per sound event; camera
+        predict, likelihood and update per camera frame.
+    observed : (list of EventObservation, OccupancyGrid), optional
+        What :func:`nlosloc.observe.observe_session` made of this session (with
+        the map it filled) under ``cfg.observe``, to reuse: methods compared on
+        one session share their front end and perception.
 
     Returns
     -------
@@ -297,8 +303,11 @@ def localize(
 
         calibration = default_calibration()
     # one map of the scans, built while observing the events and reused for free space
-    occupancy = OccupancyGrid(resolution=cfg.observe.resolution)
-    observations = observe_session(session, cfg.observe, occupancy=occupancy, timer=timer)
+    if observed is None:
+        occupancy = OccupancyGrid(resolution=cfg.observe.resolution)
+        observations = observe_session(session, cfg.observe, occupancy=occupancy, timer=timer)
+    else:
+        observations, occupancy = observed
     with stage(timer, "mapping"):
         grid = session_grid(session, cfg)
         free = free_space(occupancy, grid)
@@ -312,7 +321,7 @@ def localize(
     results = []
     for done, (t, kind, item) in enumerate(items, start=1):
         # eq. 1: the belief moves on to the observation's time
-        with stage(timer, "filter"):
+        with stage(timer, "filter" if kind == 1 else "camera predict"):
             filt.predict(t)
         if kind == 0:
             # eq. 4: detection / no-detection

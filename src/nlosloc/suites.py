@@ -206,6 +206,8 @@ def run_case(case: Case, methods=None, doa: bool = True) -> dict:
         events, total), ``doa`` rows and ``simulate_s``.
     """
     from nlosloc.localize import METHODS, LocalizeConfig, localize
+    from nlosloc.observe import observe_session
+    from nlosloc.perception import OccupancyGrid
     from nlosloc.timing import StageTimer
 
     methods = METHODS if methods is None else tuple(methods)
@@ -215,11 +217,26 @@ def run_case(case: Case, methods=None, doa: bool = True) -> dict:
     truths = event_truths(sim)
     rows, timing, analyses = [], {}, None
     frames = sum(sc.detections is not None for sc in sim.session.scans)
+    # the front end and perception do not depend on the method: once, shared by all
+    shared = StageTimer()
+    cfg0 = LocalizeConfig()
+    occupancy = OccupancyGrid(resolution=cfg0.observe.resolution)
+    t = time.perf_counter()
+    observations = observe_session(sim.session, cfg0.observe, occupancy=occupancy, timer=shared)
+    observe_s = time.perf_counter() - t
     for method in methods:
         timer = StageTimer()
+        for k in shared.seconds:
+            timer.seconds[k] = shared.seconds[k]
+            timer.calls[k] = shared.calls[k]
         t = time.perf_counter()
-        res = localize(sim.session, LocalizeConfig(method=method), timer=timer)
-        total = time.perf_counter() - t
+        res = localize(
+            sim.session,
+            dataclasses.replace(cfg0, method=method),
+            timer=timer,
+            observed=(observations, occupancy),
+        )
+        total = time.perf_counter() - t + observe_s
         timing[method] = {
             "total_s": total,
             "events": len(res.events),

@@ -1,0 +1,245 @@
+"""``nlosloc bench``: the suites, the speed of each stage, and the simulator against a peer.
+
+* :func:`bench_suites` runs every case of the chosen suites (each simulated
+  once, every method on the same session), in parallel with ``jobs`` or on a
+  Dask cluster, and summarises them (:mod:`nlosloc.benchreport`);
+* :func:`bench_speed` times every stage per sound event and per camera frame
+  on one session, as the grid grows (8 to 24 m at 5 cm) and as the array
+  grows (4 to 16 microphones), with the peak memory of each run;
+* :func:`bench_crosscheck` compares our image sources with pyroomacoustics'
+  (:mod:`nlosloc.crosscheck`).
+
+Run on one core (``taskset -c 0 nlosloc bench ...``) for the times that the
+speed targets refer to.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+import tracemalloc
+
+import numpy as np
+
+from nlosloc.benchreport import (
+    ACCURACY_COLUMNS,
+    DOA_COLUMNS,
+    TIMING_COLUMNS,
+    accuracy_rows,
+    doa_rows,
+    summarize,
+    timing_rows,
+)
+
+
+def bench_suites(suites, quick: bool = False, jobs: int = 1, dask=None, progress=None) -> dict:
+    """Run the suites' cases and summarise them.
+
+    Parameters
+    ----------
+    suites : sequence of str
+        Suite names (:func:`nlosloc.suites.suite_names`).
+    quick : bool
+        A small subset of each suite.
+    jobs : int
+        Cases run in parallel on this machine.
+    dask : str or distributed.Client, optional
+        Run the cases on this Dask cluster instead.
+    progress : callable, optional
+        ``progress(done, total)`` per case.
+
+    Returns
+    -------
+    dict
+        ``results`` (one per case, in order) and ``summary``.
+    """
+    from nlosloc.parallel import run_map
+    from nlosloc.suites import run_case, suite_cases
+
+    cases = [c for s in suites for c in suite_cases(s, quick)]
+    results = run_map(run_case, cases, jobs=jobs, dask=dask, progress=progress)
+    return {"results": results, "summary": summarize(results)}
+
+
+def _session_stage_ms(session, cfg, repeat: int = 2) -> dict:
+    """Per-event and per-frame milliseconds of each stage (best of ``repeat``), and peak MiB."""
+    from nlosloc.localize import localize
+    from nlosloc.timing import StageTimer
+
+    best = None
+    for _ in range(repeat):
+        timer = StageTimer()
+        res = localize(session, cfg, timer=timer)
+        total = sum(v for v in timer.seconds.values())
+        if best is None or total < best[0]:
+            best = (total, timer, res)
+    _, timer, res = best
+    frames = max(sum(s.detections is not None for s in session.scans), 1)
+    events = max(len(res.events), 1)
+    frame_stages = ("camera predict", "camera likelihood", "camera update")
+    per_event = {k: 1e3 * v / events for k, v in timer.seconds.items() if k not in frame_stages}
+    per_frame = {k: 1e3 * v / frames for k, v in timer.seconds.items() if k in frame_stages}
+    tracemalloc.start()
+    localize(session, cfg)
+    peak = tracemalloc.get_traced_memory()[1] / 2**20
+    tracemalloc.stop()
+    return {
+        "grid": list(res.grid.shape),
+        "cells": int(np.prod(res.grid.shape)),
+        "events": len(res.events),
+        "frames": frames,
+        "per_event_ms": per_event,
+        "per_event_total_ms": float(sum(per_event.values())),
+        "per_frame_ms": per_frame,
+        "per_frame_total_ms": float(sum(per_frame.values())),
+        "peak_mib": float(peak),
+    }
+
+
+def bench_speed(
+    spec: str = "chamber:4", extents=(8.0, 12.0, 16.0, 24.0), mics=(4, 8, 16), progress=None
+) -> dict:
+    """Time per stage as the grid and the array grow, with peak memory.
+
+    The grid is the session's map plus the margin, capped at ``extent`` m a
+    side (5 cm cells); a first run fills the caches (BTM tables) so that the
+    times are those of a running localizer.
+    """
+    from nlosloc.bench import ring_array
+    from nlosloc.localize import LocalizeConfig, localize
+    from nlosloc.scene import load_scene
+    from nlosloc.simulate import simulate
+
+    scene = load_scene(spec)
+    session = simulate(scene).session
+    localize(session, LocalizeConfig(max_extent=extents[0]))  # warm the caches
+    total = len(extents) + len(mics)
+    out = {"scene": spec, "by_grid": [], "by_mics": []}
+    done = 0
+    for ext in extents:
+        row = _session_stage_ms(session, LocalizeConfig(max_extent=ext))
+        out["by_grid"].append({"extent_m": ext, **row})
+        done += 1
+        if progress:
+            progress(done, total)
+    for m in mics:
+        s = simulate(dataclasses.replace(scene, array=ring_array(m))).session
+        row = _session_stage_ms(s, LocalizeConfig(max_extent=extents[0]))
+        out["by_mics"].append({"mics": m, **row})
+        done += 1
+        if progress:
+            progress(done, total)
+    return out
+
+
+def bench_crosscheck(orders=(2, 3, 4), progress=None) -> list[dict]:
+    """Our image sources and renderer against pyroomacoustics' ISM (shoebox and polygon)."""
+    from nlosloc.crosscheck import crosscheck_ism
+
+    jobs = [(room, k) for room in ("shoebox", "polygon") for k in orders]
+    out = []
+    for done, (room, k) in enumerate(jobs, start=1):
+        t = time.perf_counter()
+        r = crosscheck_ism(room, order=k, repeat=3)
+        r["wall_s"] = time.perf_counter() - t
+        out.append(r)
+        if progress:
+            progress(done, len(jobs))
+    return out
+
+
+def tables(part: str, res) -> list:
+    """Tables (title, columns, rows) of a part: suites, speed or crosscheck."""
+    if part == "suites":
+        s = res["summary"]
+        angle = []
+        for name, v in s["suites"].items():
+            for m, mv in v["methods"].items():
+                bins = mv["by_nlos_angle"]
+                if any(b["n"] for b in bins):
+                    angle.append((name, m, *(_cell(b) for b in bins)))
+        heads = []
+        for v in s["suites"].values():
+            for mv in v["methods"].values():
+                heads = [f"{b['lo']:.0f}..{b['hi']:.0f} deg" for b in mv["by_nlos_angle"]]
+                break
+            break
+        return [
+            ("localization error per sound event", ACCURACY_COLUMNS, accuracy_rows(s)),
+            ("median error (m, n) against the NLOS angle", ("suite", "method", *heads), angle),
+            ("direction of arrival beside the Cramér–Rao bound", DOA_COLUMNS, doa_rows(s)),
+            ("time per stage over the suites", TIMING_COLUMNS, timing_rows(s)),
+        ]
+    if part == "speed":
+        cols = (
+            "grid / mics",
+            "cells",
+            "front end",
+            "perception",
+            "auditory likelihood",
+            "filter",
+            "all (ms/event)",
+            "camera (ms/frame)",
+            "peak (MiB)",
+        )
+
+        def row(label, r):
+            pe = r["per_event_ms"]
+            return (
+                label,
+                str(r["cells"]),
+                *(
+                    f"{pe.get(k, 0.0):.1f}"
+                    for k in ("front end", "perception", "auditory likelihood", "filter")
+                ),
+                f"{r['per_event_total_ms']:.1f}",
+                f"{r['per_frame_total_ms']:.2f}",
+                f"{r['peak_mib']:.0f}",
+            )
+
+        return [
+            (
+                f"time per stage on {res['scene']} (physics), as the grid grows (5 cm cells)",
+                cols,
+                [row(f"{r['extent_m']:g} m", r) for r in res["by_grid"]],
+            ),
+            (
+                "... and as the array grows (8 m grid)",
+                cols,
+                [row(f"{r['mics']} mics", r) for r in res["by_mics"]],
+            ),
+        ]
+    if part == "crosscheck":
+        cols = (
+            "room",
+            "order",
+            "paths ours / pra",
+            "unmatched",
+            "path dt max (smp)",
+            "path dB max",
+            "RIR dt max (smp)",
+            "RIR dB max",
+            "ours (ms)",
+            "pra (ms)",
+        )
+        rows = [
+            (
+                r["room"],
+                str(r["order"]),
+                f"{r['n_ours']} / {r['n_pra']}",
+                str(r["n_unmatched_ours"] + r["n_unmatched_pra"]),
+                f"{r['paths_max_dt_samples']:.4f}",
+                f"{r['paths_max_dlevel_db']:.5f}",
+                f"{r['rir_max_dt_samples']:.4f}",
+                f"{r['rir_max_dlevel_db']:.3f}",
+                f"{1e3 * (r['time_ours_paths_s'] + r['time_ours_render_s']):.1f}",
+                f"{1e3 * (r['time_pra_ism_s'] + r['time_pra_rir_s']):.1f}",
+            )
+            for r in res
+        ]
+        return [("simulator against pyroomacoustics' image-source model", cols, rows)]
+    raise ValueError(f"part: expected suites, speed or crosscheck, got {part!r}")
+
+
+def _cell(b: dict) -> str:
+    return "–" if not b["n"] else f"{b['median_m']:.2f} ({b['n']})"

@@ -1,0 +1,153 @@
+"""Benchmark suites: cases, truth, one case end to end, summaries and the CLI."""
+
+import json
+
+import numpy as np
+import pytest
+
+from nlosloc.benchreport import markdown_table, summarize
+from nlosloc.cli import main
+from nlosloc.scene import load_scene
+from nlosloc.simulate import simulate
+from nlosloc.suites import Case, case_scene, event_truths, run_case, suite_cases, suite_names
+
+
+def test_suites_have_their_cases():
+    assert suite_names() == ("chamber", "corridor", "noisy", "los", "rooms")
+    assert len(suite_cases("chamber")) == 27
+    assert len(suite_cases("rooms")) >= 50
+    assert len({c.target for c in suite_cases("corridor")}) >= 4
+    assert all(c.noise_db == 10.0 for c in suite_cases("noisy"))
+    with pytest.raises(ValueError, match="suite: expected one of"):
+        suite_cases("attic")
+
+
+def test_case_moves_the_target_and_raises_the_noise():
+    base = load_scene("corridor")
+    sc = case_scene(Case("corridor", "corridor", 3, (6.6, 4.0), 10.0))
+    assert sc.seed == 3
+    assert [tuple(e.position[:2]) for e in sc.events] == [(6.6, 4.0)] * len(base.events)
+    assert sc.noise_rms == pytest.approx(base.noise_rms * 10**0.5)
+
+
+@pytest.mark.parametrize(("k", "angle"), [(1, -20.0), (4, 20.0), (8, 65.0)])
+def test_truth_angle_is_the_scene_documented_nlos_angle(k, angle):
+    t = event_truths(simulate(load_scene(f"chamber:{k}")))
+    assert all(x.los == (k == 1) for x in t)
+    # the chamber documents the angle seen from the robot's centre, to the degree
+    assert t[0].nlos_angle_deg == pytest.approx(angle, abs=1.0)
+
+
+def test_one_case_end_to_end():
+    r = run_case(Case("los", "los", 0, (3.0, 0.5)))
+    json.dumps(r)
+    methods = {e["method"] for e in r["events"]}
+    assert methods == {"physics", "paper", "direct-only", "visual-only"}
+    phys = [e for e in r["events"] if e["method"] == "physics"]
+    assert len(phys) == r["clicks"] == 3
+    assert all(e["kind"] == "los" and e["truth_los"] for e in phys)
+    assert phys[-1]["error_m"] < 0.1
+    assert r["doa"]
+    assert all(abs(d["ours_deg"]) < 3.0 for d in r["doa"])
+    st = r["timing"]["physics"]["stages"]
+    assert {"front end", "perception", "auditory likelihood", "filter"} <= set(st)
+
+
+def _fake(suite, method, errors, truth_los, angles, clicks):
+    events = [
+        {
+            "method": method,
+            "t": float(i),
+            "click": i,
+            "error_m": e,
+            "kind": "los" if los else "nlos",
+            "truth_los": los,
+            "nlos_angle_deg": a,
+            "snr_db": 20.0,
+        }
+        for i, (e, los, a) in enumerate(zip(errors, truth_los, angles, strict=True))
+    ]
+    timing = {
+        method: {
+            "total_s": 1.0,
+            "events": len(events),
+            "frames": 10,
+            "stages": {
+                "front end": {"seconds": 0.02 * len(events), "calls": 1},
+                "camera likelihood": {"seconds": 0.01, "calls": 10},
+            },
+        }
+    }
+    return {
+        "case": {"suite": suite},
+        "clicks": clicks,
+        "events": events,
+        "timing": timing,
+        "doa": [],
+    }
+
+
+def test_summary_figures_by_hand():
+    errs = [0.1, 0.2, 0.3, 0.4, 2.0]
+    res = [
+        _fake(
+            "chamber",
+            "physics",
+            errs,
+            [True, False, False, False, False],
+            [-10.0, 5.0, 25.0, 45.0, 70.0],
+            clicks=6,
+        )
+    ]
+    s = summarize(res)
+    m = s["suites"]["chamber"]["methods"]["physics"]
+    assert m["n"] == 5
+    assert m["median_m"] == pytest.approx(0.3)
+    assert m["mean_m"] == pytest.approx(0.6)
+    assert m["p90_m"] == pytest.approx(np.percentile(errs, 90))
+    assert m["missed_clicks"] == 1
+    assert m["gross_fraction"] == pytest.approx(0.2)
+    assert m["nlos"]["median_m"] == pytest.approx(0.35)
+    assert m["last_click"]["median_m"] == pytest.approx(2.0)
+    assert [b["n"] for b in m["by_nlos_angle"]] == [1, 1, 1, 1, 1]
+    assert s["suites"]["chamber"]["decisions"]["accuracy"] == 1.0
+    t = s["timing"]["physics"]
+    assert t["per_event_ms"]["front end"] == pytest.approx(20.0)
+    assert t["per_frame_ms"]["camera likelihood"] == pytest.approx(1.0)
+
+
+def test_markdown_table():
+    assert markdown_table(("a", "b"), [("1", "2")]) == "| a | b |\n|---|---|\n| 1 | 2 |"
+
+
+def test_bench_cli_rejects_bad_options(capsys):
+    assert main(["bench", "--only", "suites", "--suites", "attic"]) == 2
+    assert "--suites: expected some of" in capsys.readouterr().err
+    assert main(["bench", "--only", "everything"]) == 2
+    assert main(["bench", "--jobs", "0"]) == 2
+
+
+def test_bench_cli_suites_quick(tmp_path):
+    out = tmp_path / "b.json"
+    md = tmp_path / "b.md"
+    rc = main(
+        [
+            "bench",
+            "--only",
+            "suites",
+            "--suites",
+            "los",
+            "--quick",
+            "--json",
+            str(out),
+            "--markdown",
+            str(md),
+            "--plots",
+            str(tmp_path / "figs"),
+        ]
+    )
+    assert rc == 0
+    data = json.loads(out.read_text())
+    assert data["suites"]["summary"]["suites"]["los"]["methods"]["physics"]["n"] == 12
+    assert "| suite | method |" in md.read_text()
+    assert (tmp_path / "figs" / "error_cdf.png").stat().st_size > 10_000
