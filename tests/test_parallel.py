@@ -2,6 +2,7 @@
 
 import ast
 import dataclasses
+import json
 import logging
 import os
 import subprocess
@@ -188,3 +189,19 @@ def test_workers_use_one_blas_thread(tmp_path):
         pytest.skip("OpenBLAS caps its threads at the cores, and this machine has one")
     assert set(parent[0]) == {2}  # the parent keeps its 2 threads
     assert workers == [([1] * len(parent[0]), "1")] * 2
+
+
+def test_bench_cases_on_a_cluster_equal_the_serial_run(cluster):
+    # the benchmark's own job: every figure but the times is identical on Dask
+    from nlosloc.suites import Case, run_case
+
+    cases = [Case("los", "los", 0, (3.0, 0.5)), Case("chamber", "chamber:4", 1)]
+
+    def strip(r):
+        return {k: v for k, v in r.items() if k not in ("timing", "simulate_s")}
+
+    serial = [strip(r) for r in run_map(run_case, cases)]
+    remote = [strip(r) for r in run_map(run_case, cases, dask=cluster.scheduler_address)]
+    # as JSON, so that NaN (no NLOS angle in view) compares equal to itself
+    assert json.dumps(remote, sort_keys=True) == json.dumps(serial, sort_keys=True)
+    assert len(serial[1]["events"]) == 4 * 3
