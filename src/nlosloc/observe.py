@@ -166,11 +166,12 @@ def observe_session(
     # (a static robot's map does not change between events)
     perceived, perceived_at = None, None
     for k, an in enumerate(analyses):
-        with stage(timer, "perception"):
-            # every scan up to the event goes into the map
+        with stage(timer, "mapping"):
+            # every scan up to the event goes into the map (a per-frame cost)
             while nxt < len(scans) and scans[nxt].t <= an.t:
                 grid.update(scans[nxt], session.pose_at(scans[nxt].t), session.max_range)
                 nxt += 1
+        with stage(timer, "perception"):
             latest = scans[nxt - 1] if nxt > 0 else (scans[0] if scans else None)
             if latest is not None and (
                 perceived is None or _moved(perceived_at, session.pose_at(latest.t), cfg)
