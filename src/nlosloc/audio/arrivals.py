@@ -15,13 +15,16 @@ at its onset, and its level and magnitude spectrum taken from that beam.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from nlosloc.audio.beamform import (
+    local_maxima,
     local_peaks,
     refine_azimuth,
+    separate_peaks,
     srp_from_steering,
     srp_phat,
     steering,
@@ -122,6 +125,50 @@ class Arrival:
     azimuth_map: float | None = None
 
 
+def mean_psd(x: np.ndarray, fs: float, nperseg: int, dtype=None):
+    """Welch power spectral density of ``(n, M)`` audio, mean over the channels.
+
+    The same estimate as ``scipy.signal.welch(x, fs, nperseg=nperseg, axis=0)``
+    (periodic Hann window, half overlap, each segment's mean removed, one-sided
+    density), without its per-segment overhead.
+
+    Parameters
+    ----------
+    x : (n, M) array
+    fs : float
+        Hz.
+    nperseg : int
+        Segment length, samples (at most n).
+    dtype : numpy dtype, optional
+        Precision of the computation (default: that of ``x``, at least float32).
+
+    Returns
+    -------
+    freqs : (nperseg // 2 + 1,) array
+        Hz.
+    psd : (nperseg // 2 + 1,) array
+        (units of x)^2 / Hz.
+    """
+    import scipy.fft
+    from scipy.signal import get_window
+
+    dtype = np.result_type(x.dtype if dtype is None else dtype, np.float32)
+    x = np.asarray(x, dtype=dtype)
+    if x.ndim == 1:
+        x = x[:, None]
+    step = nperseg - nperseg // 2
+    nseg = (x.shape[0] - nperseg) // step + 1
+    win = get_window("hann", nperseg).astype(dtype)
+    xt = np.ascontiguousarray(x.T)  # (M, n): each segment contiguous
+    seg = np.lib.stride_tricks.sliding_window_view(xt, nperseg, axis=-1)[:, ::step][:, :nseg]
+    seg = seg - seg.mean(axis=-1, keepdims=True)  # (M, nseg, nperseg)
+    spec = scipy.fft.rfft(seg * win, axis=-1, workers=1)  # in the input's precision, as welch
+    p = (spec.real**2 + spec.imag**2) * dtype.type(1.0 / (fs * float((win * win).sum())))
+    # one-sided: double all but DC (and Nyquist for an even length)
+    p[..., 1 : None if nperseg % 2 else -1] *= 2
+    return np.fft.rfftfreq(nperseg, 1 / fs), p.mean(axis=1).mean(axis=0)
+
+
 def estimate_band(segment: np.ndarray, noise: np.ndarray, fs: float, min_snr_db: float = 6.0):
     """The band where an event stands above the noise.
 
@@ -143,12 +190,28 @@ def estimate_band(segment: np.ndarray, noise: np.ndarray, fs: float, min_snr_db:
         Hz; the run of such frequencies (one-bin gaps bridged) that holds the
         most excess energy, clipped to [100 Hz, 0.45 fs]; at least an octave wide.
     """
-    from scipy.signal import welch
+    f, pe, pn = event_and_noise_psd(segment, noise, fs)
+    return band_from_psd(f, pe, pn, fs, min_snr_db)
 
+
+def event_and_noise_psd(segment: np.ndarray, noise: np.ndarray, fs: float):
+    """Welch PSDs (mean over channels) of an event and of the noise before it, on shared bins.
+
+    ``nperseg = min(256, len(segment), len(noise))``, in the audio's precision.
+
+    Returns
+    -------
+    freqs, psd_event, psd_noise : arrays
+        Hz and (units of the audio)^2 / Hz.
+    """
     nper = int(min(256, len(segment), len(noise)))
-    f, pe = welch(segment, fs, nperseg=nper, axis=0)
-    _, pn = welch(noise, fs, nperseg=nper, axis=0)
-    pe, pn = pe.mean(axis=1), pn.mean(axis=1)
+    f, pe = mean_psd(segment, fs, nper)
+    _, pn = mean_psd(noise, fs, nper)
+    return f, pe, pn
+
+
+def band_from_psd(f, pe, pn, fs: float, min_snr_db: float = 6.0):
+    """:func:`estimate_band` from the PSDs of :func:`event_and_noise_psd`."""
     # smooth the SNR over ~500 Hz so single noisy bins do not decide
     width = max(int(round(500.0 / (f[1] - f[0]))) | 1, 3)
     kern = np.ones(width) / width
@@ -176,11 +239,27 @@ def beam(audio_seg: np.ndarray, fs: float, mics, c: float, azimuth: float, eleva
     """
     n = audio_seg.shape[0]
     nfft = int(2 ** np.ceil(np.log2(2 * n)))
-    tau = (mics @ unit_vectors(azimuth, elevation)) / c  # (M,) advance of each mic
-    f = np.fft.rfftfreq(nfft, 1 / fs)
+    mics = np.asarray(mics, dtype=float)
+    phases = _delay_phases(
+        tuple(mics.ravel()), float(c), float(fs), nfft, float(azimuth), float(elevation)
+    )
     X = np.fft.rfft(audio_seg, nfft, axis=0)
-    y = np.fft.irfft((X * np.exp(-2j * np.pi * f[:, None] * tau[None, :])).mean(axis=1), nfft)
+    y = np.fft.irfft((X * phases).mean(axis=1), nfft)
     return y[:n]
+
+
+@functools.lru_cache(maxsize=128)
+def _delay_phases(mics: tuple, c: float, fs: float, nfft: int, azimuth: float, elevation: float):
+    """The delays exp(-j 2 pi f tau_m) of :func:`beam`, ``(nfft // 2 + 1, M)``.
+
+    Cached: candidate arrivals come from the same few grid directions.
+    """
+    m = np.asarray(mics).reshape(-1, 3)
+    tau = (m @ unit_vectors(azimuth, elevation)) / c  # (M,) advance of each mic
+    f = np.fft.rfftfreq(nfft, 1 / fs)
+    e = np.exp(-2j * np.pi * f[:, None] * tau[None, :])
+    e.flags.writeable = False
+    return e
 
 
 def bandpass(y: np.ndarray, fs: float, band, edge: float = 0.15) -> np.ndarray:
@@ -246,12 +325,13 @@ def leading_edge(y: np.ndarray, coarse: float, noise_sd: float, span: int, frac:
     if i1 - i0 < 3:
         return float(coarse)
     top = a[i0:i1].max()
-    peaks = [
-        i for i in range(i0, i1) if a[i] >= a[i - 1] and a[i] >= a[i + 1] and a[i] >= 0.5 * top
-    ]
-    if not peaks:
+    mid = a[i0:i1]
+    peaks = np.flatnonzero(
+        (mid >= a[i0 - 1 : i1 - 1]) & (mid >= a[i0 + 1 : i1 + 1]) & (mid >= 0.5 * top)
+    )
+    if not len(peaks):
         return float(coarse)
-    ip = peaks[0]
+    ip = i0 + int(peaks[0])
     thr = max(frac * a[ip], 3.0 * noise_sd)
     j = ip
     while j > 0 and a[j] >= thr:
@@ -290,20 +370,109 @@ def aic_onset(y: np.ndarray) -> float:
     return float(k[i])
 
 
-class _Steering:
-    """Steering vectors of one direction grid at the bins of one band (cached per event)."""
+def _grid_steering(mics, c: float, nfft: int, fs: float, step: float, elevations, sel):
+    """Steering phases exp(-j 2 pi f r_m . u / c) of a direction grid at the band's bins.
 
-    def __init__(self, mics, c, freqs, azimuth, elevation=0.0):
-        u = unit_vectors(azimuth, elevation).reshape(-1, 3)
-        tau = (u @ mics.T) / c  # (D, M)
-        # (F, D, M) for a batched matmul over bins
-        self.s = np.exp(-2j * np.pi * freqs[:, None, None] * tau[None, :, :])
-        self.m = mics.shape[0]
+    Parameters
+    ----------
+    mics : (M, 3) array
+        Metres.
+    c : float
+        m/s.
+    nfft : int
+        FFT length whose bins ``sel`` selects.
+    fs : float
+        Hz.
+    step : float
+        Azimuth step of the grid, rad.
+    elevations : sequence of float
+        Elevations of the grid, rad.
+    sel : (nfft // 2 + 1,) bool array
+        The band's bins.
 
-    def power(self, Xw):
-        """SRP of whitened spectra ``(K, M, F)`` -> ``(K, D)``."""
-        y = np.matmul(self.s[None, :, :, :], np.transpose(Xw, (0, 2, 1))[:, :, :, None])[..., 0]
-        return (np.abs(y) ** 2).sum(axis=1) / (self.m**2 * Xw.shape[2])
+    Returns
+    -------
+    (F, M, D) complex array
+        Directions azimuth-major within each elevation (``D = len(elevations) *
+        n_azimuths``).
+    """
+    freqs = np.fft.rfftfreq(nfft, 1 / fs)[sel]
+    return _steering_fmd(np.asarray(mics, dtype=float), c, freqs, step, elevations)
+
+
+def _steering_fmd(mics, c, freqs, step, elevations):
+    """Steering ``(F, M, D)`` of the grid at ``freqs`` (see :func:`_grid_steering`)."""
+    grid = np.arange(0.0, 2 * np.pi, step)
+    az2, el2 = np.meshgrid(grid, np.asarray(elevations, dtype=float))
+    u = unit_vectors(az2.ravel(), el2.ravel()).reshape(-1, 3)
+    tau = (u @ np.asarray(mics, dtype=float).T) / c  # (D, M)
+    return np.exp(-2j * np.pi * freqs[:, None, None] * tau.T[None, :, :])
+
+
+@functools.lru_cache(maxsize=4)
+def _all_bins_steering(mics: tuple, c: float, nfft: int, fs: float, step: float, elevations):
+    """:func:`_steering_fmd` at every bin of an ``nfft``-point FFT (cached, read-only).
+
+    The grid, the array and the FFT length repeat from event to event; only the
+    band (a run of bins, sliced out) changes.
+    """
+    s = _steering_fmd(
+        np.asarray(mics).reshape(-1, 3), c, np.fft.rfftfreq(nfft, 1 / fs), step, elevations
+    )
+    s.flags.writeable = False
+    return s
+
+
+@functools.lru_cache(maxsize=4)
+def _all_bins_steering_real(mics: tuple, c: float, nfft: int, fs: float, step: float, elevations):
+    """:func:`_all_bins_steering` as real ``(F, 2M, 2D)`` float32 blocks ``[[Re, Im], [-Im, Re]]``.
+
+    ``[Re x, Im x] @ block = [Re (x s), Im (x s)]``: a complex product as one real one.
+    """
+    s = _all_bins_steering(mics, c, nfft, fs, step, elevations)
+    top = np.concatenate([s.real, s.imag], axis=2)
+    bottom = np.concatenate([-s.imag, s.real], axis=2)
+    r = np.concatenate([top, bottom], axis=1).astype(np.float32)
+    r.flags.writeable = False
+    return r
+
+
+def _srp_map_single(Xw: np.ndarray, steer: np.ndarray) -> np.ndarray:
+    """:func:`_srp_map` in single precision, ``steer`` from :func:`_all_bins_steering_real`.
+
+    For the short-time maps, whose values only rank directions and windows
+    (their peaks, rises and the noise's largest): a relative error of ~1e-7 for
+    half the cost.
+    """
+    k, m, nf = Xw.shape
+    d = steer.shape[2] // 2
+    xr = np.concatenate([Xw.real, Xw.imag], axis=1).astype(np.float32)  # (K, 2M, F)
+    xt = np.ascontiguousarray(np.transpose(xr, (2, 0, 1)))  # (F, K, 2M)
+    acc = np.zeros((k, 2 * d), dtype=np.float32)
+    buf = np.empty((k, 2 * d), dtype=np.float32)
+    for i in range(nf):
+        np.matmul(xt[i], steer[i], out=buf)  # [Re y, Im y]
+        np.square(buf, out=buf)
+        acc += buf
+    return (acc[:, :d].astype(float) + acc[:, d:]) / (m**2 * nf)
+
+
+def _srp_map(Xw: np.ndarray, steer: np.ndarray) -> np.ndarray:
+    """Normalised SRP of whitened spectra ``(K, M, F)`` with steering ``(F, M, D)`` -> ``(K, D)``.
+
+    P_k(d) = sum_f |sum_m s_fmd X_kmf|^2 / (M^2 F), one matrix product per bin.
+    """
+    k, m, nf = Xw.shape
+    xt = np.ascontiguousarray(np.transpose(Xw, (2, 0, 1)))  # (F, K, M)
+    if k <= 8:
+        # few windows: one batched product over the bins
+        y = xt @ steer
+        return (y.real**2 + y.imag**2).sum(axis=0) / (m**2 * nf)
+    out = np.zeros((k, steer.shape[2]))
+    for i in range(nf):
+        y = xt[i] @ steer[i]
+        out += y.real**2 + y.imag**2
+    return out / (m**2 * nf)
 
 
 def direction_map(
@@ -334,43 +503,75 @@ def direction_map(
     fl = max(int(round(cfg.frame * fs)), 8)
     hop = max(int(round(cfg.hop * fs)), 1)
     starts = np.arange(0, max(seg.shape[0] - fl, 1), hop)
-    frames = np.stack([seg[s : s + fl].T for s in starts])  # (K, M, fl)
-    X, f, power = _band_spectra(frames, fs, band)
+    if seg.shape[0] >= fl:
+        frames = np.lib.stride_tricks.sliding_window_view(seg, fl, axis=0)[starts]  # (K, M, fl)
+    else:
+        frames = np.stack([seg[s : s + fl].T for s in starts])
+    X, f, power, sel = _band_spectra(frames, fs, band, return_bins=True)
     grid = np.arange(0.0, 2 * np.pi, cfg.grid_step)
     srp = np.zeros((len(starts), len(grid)))
     # steer only the windows that stand above the quietest (the rest cannot hold an arrival)
     loud = power > (min_power if min_power is not None else -np.inf)
-    if loud.any():
+    if loud.any() and len(f):
         Xl = X[loud]
         Xl = Xl / np.maximum(np.abs(Xl), 1e-30)
+        nfft = int(2 ** np.ceil(np.log2(frames.shape[-1])))  # that of _band_spectra
         if np.ptp(mics[:, 2]) > 0.01:
             # a vertical aperture: the map is the best over a few elevations, so that floor
             # and ceiling echoes show up (to be recognised and rejected) instead of hiding
             els = np.deg2rad(np.array([-60.0, -30.0, 0.0, 30.0, 60.0]))
-            az2, el2 = np.meshgrid(grid, els)
-            p = _Steering(mics, c, f, az2.ravel(), el2.ravel()).power(Xl)
+            p = _srp_map(Xl, _grid_steering(mics, c, nfft, fs, cfg.grid_step, els, sel))
             srp[loud] = p.reshape(len(Xl), len(els), len(grid)).max(axis=1)
         else:
-            srp[loud] = _Steering(mics, c, f, grid).power(Xl)
+            steer = _all_bins_steering_real(
+                tuple(mics.ravel()), float(c), nfft, float(fs), cfg.grid_step, (0.0,)
+            )
+            i = np.flatnonzero(sel)
+            srp[loud] = _srp_map_single(Xl, steer[i[0] : i[-1] + 1])
     return starts / fs, grid, srp, power
 
 
-def _band_spectra(frames: np.ndarray, fs: float, band):
+def _band_spectra(frames: np.ndarray, fs: float, band, return_bins: bool = False):
     """Hann-windowed spectra of frames ``(..., M, n)`` in the band, and their in-band power.
 
     The power (per channel, mean over channels, Parseval with the window's
     energy) counts only the band: out-of-band energy, such as the pre-ringing
-    of anti-aliasing filters, must not look like an arrival.
+    of anti-aliasing filters, must not look like an arrival. The spectra are
+    those of an ``nfft``-point FFT (the next power of two >= n) at the band's
+    bins, computed as one matrix product with those bins' windowed DFT rows. With
+    ``return_bins``, the boolean mask of the band's bins among the FFT's comes
+    fourth.
     """
     n = frames.shape[-1]
     nfft = int(2 ** np.ceil(np.log2(n)))
+    dft, f, sel, energy = _band_dft(n, nfft, float(fs), float(band[0]), float(band[1]))
+    # real and imaginary parts interleaved: the product is the complex spectrum in place
+    r = np.matmul(frames, dft)  # (..., M, 2F)
+    X = r.view(np.complex128)
+    power = 2.0 * (r * r).sum(axis=-1).mean(axis=-1) / (nfft * energy)
+    if return_bins:
+        return X, f, power, sel
+    return X, f, power
+
+
+@functools.lru_cache(maxsize=32)
+def _band_dft(n: int, nfft: int, fs: float, lo: float, hi: float):
+    """Windowed DFT rows of the bins in ``[lo, hi]`` (see :func:`_band_spectra`), cached.
+
+    Returns ``(dft, freqs, sel, energy)``: ``dft`` is ``(n, 2F)`` with the real and
+    imaginary parts of each bin's row interleaved, ``sel`` the bins' mask among the
+    ``nfft // 2 + 1``, ``energy`` the window's sum of squares.
+    """
     win = np.hanning(n + 2)[1:-1]
-    X = np.fft.rfft(frames * win, nfft, axis=-1)
     f = np.fft.rfftfreq(nfft, 1 / fs)
-    sel = (f >= band[0]) & (f <= band[1])
-    X = X[..., sel]
-    power = 2.0 * (np.abs(X) ** 2).sum(axis=-1).mean(axis=-1) / (nfft * (win**2).sum())
-    return X, f[sel], power
+    sel = (f >= lo) & (f <= hi)
+    k = np.flatnonzero(sel)
+    rows = win[:, None] * np.exp(-2j * np.pi * np.outer(np.arange(n), k) / nfft)  # (n, F)
+    dft = np.empty((n, 2 * len(k)))
+    dft[:, 0::2], dft[:, 1::2] = rows.real, rows.imag
+    for x in (dft, f, sel):
+        x.flags.writeable = False
+    return dft, f[sel], sel, float((win**2).sum())
 
 
 @dataclass(frozen=True)
@@ -458,14 +659,24 @@ def extract_arrivals(
     persist = max(int(round(cfg.frame / cfg.hop)), 1)
     tol = max(int(round(np.deg2rad(3.0) / cfg.grid_step)), 1)
     candidates = []
-    for k in range(len(times)):
-        if power[k] < noise * 10 ** (cfg.min_snr_db / 10):
-            continue
-        past = dpow[max(k - mem, 0) : k].max(axis=0) if k > 0 else np.zeros_like(dpow[0])
-        past = np.maximum(past, noise * srp[k].mean())
-        for az, _ in local_peaks(srp[k], grid, min_rel=0.6, min_sep=cfg.same_direction):
+    loud = np.flatnonzero(power >= noise * 10 ** (cfg.min_snr_db / 10))
+    # the most each direction held over the last `mem` windows (0 before the first)
+    past_all = np.zeros_like(dpow)
+    for j in range(1, mem + 1):
+        np.maximum(past_all[j:], dpow[:-j], out=past_all[j:])
+    floor_k = noise * srp.mean(axis=1)
+    rise = 10 ** (cfg.rise_db / 10)
+    sl = srp[loud]
+    # the directions whose power rose over what they held (and over the noise's share)
+    rising = dpow[loud] > np.maximum(past_all[loud], floor_k[loud, None]) * rise
+    # the map's local maxima of each window (as local_peaks); only windows where one of
+    # them rises can hold a candidate, so only those are sorted and thinned
+    peak = local_maxima(sl, min_rel=0.6)
+    for r in np.flatnonzero((peak & rising).any(axis=1)).tolist():
+        k = int(loud[r])
+        for az, _ in separate_peaks(sl[r], grid, np.flatnonzero(peak[r]), cfg.same_direction):
             i = int(round(az / cfg.grid_step)) % len(grid)
-            if dpow[k, i] <= past[i] * 10 ** (cfg.rise_db / 10):
+            if not rising[r, i]:
                 continue
             # a real arrival holds its direction while the window slides over it
             nxt = srp[k + 1 : k + 1 + persist]
@@ -490,7 +701,10 @@ def extract_arrivals(
         )
         if tail and not vertical_aperture:
             continue
-        arr = _measure(seg, fs, mics, c, band, noise, az, tc, fl, cfg, cache)
+        # (in the plane, a candidate whose onset and grid direction already make it the same
+        # as an arrival found is dropped before its direction is refined)
+        known = [] if vertical_aperture else [(x.onset, x.azimuth) for x in arrivals]
+        arr = _measure(seg, fs, mics, c, band, noise, az, tc, fl, cfg, cache, known, t0 + a / fs)
         if arr is None:
             continue
         arr.onset += t0 + a / fs
@@ -517,8 +731,17 @@ def _steering_cached(cache: dict, mics, c, freqs, azimuth, elevation):
     return cache[key]
 
 
-def _measure(seg, fs, mics, c, band, noise, az, tc, fl, cfg: ArrivalConfig, cache=None):
-    """Onset, refined direction, level and spectrum of one candidate arrival."""
+def _measure(
+    seg, fs, mics, c, band, noise, az, tc, fl, cfg: ArrivalConfig, cache=None, known=(), t0=0.0
+):
+    """Onset, refined direction, level and spectrum of one candidate arrival.
+
+    None when there is no measurable window, or when the candidate is certainly the
+    same as one of ``known`` (``(onset, azimuth)`` pairs, session time): its onset
+    (``t0`` is the session time of ``seg[0]``) within ``cfg.same_time`` of one and
+    its direction, whatever the refinement within a grid step does, within
+    ``cfg.same_direction``.
+    """
     cache = {} if cache is None else cache
     n = seg.shape[0]
     # onset: AIC on the beam toward the candidate over [window start - 1.5 frames, + 1 frame]
@@ -547,9 +770,22 @@ def _measure(seg, fs, mics, c, band, noise, az, tc, fl, cfg: ArrivalConfig, cach
         pm = srp_from_steering(steer, Xw).reshape(len(els), len(grid))
         p = pm.max(axis=0)
     else:
-        p = srp_from_steering(_steering_cached(cache, mics, c, f, grid, 0.0), Xw)
+        nfft = int(2 ** np.ceil(np.log2(max(2 * len(win), 64))))  # that of whitened_spectra
+        fb = np.fft.rfftfreq(nfft, 1 / fs)
+        i = np.flatnonzero((fb >= band[0]) & (fb <= band[1]))
+        steer = _all_bins_steering(
+            tuple(mics.ravel()), float(c), nfft, float(fs), cfg.grid_step, (0.0,)
+        )
+        p = _srp_map(Xw[None], steer[i[0] : i[-1] + 1])[0]
     peaks = local_peaks(p, grid, min_rel=0.5, min_sep=cfg.same_direction)
     az1 = min(peaks, key=lambda q: abs(np.angle(np.exp(1j * (q[0] - az)))))[0]
+    if not has_elevation and known:
+        t = onset / fs + t0  # the onset the arrival would have (as extract_arrivals sets it)
+        for xo, xa in known:
+            # refine_azimuth moves az1 by at most a grid step
+            apart = abs(np.angle(np.exp(1j * (az1 - xa)))) + cfg.grid_step
+            if abs(t - xo) < cfg.same_time and apart < cfg.same_direction - 1e-9:
+                return None
     el = None
     vertical = False
     if has_elevation:

@@ -13,10 +13,10 @@ scalar search of P around the best grid direction.
 
 from __future__ import annotations
 
+import math
 from typing import Protocol
 
 import numpy as np
-from scipy.optimize import minimize_scalar
 
 
 class DirectionFinder(Protocol):
@@ -117,14 +117,100 @@ def refine_azimuth(Xw, freqs, mics, c, az0: float, step: float, elevation=0.0):
     (azimuth, power) : tuple of float
         Radians (not wrapped) and the SRP there.
     """
+    mt = np.asarray(mics, dtype=float).T
+    # the same arithmetic as srp_phat() on one direction, with the constant parts hoisted
+    phase = -2j * np.pi * freqs[None, None, :]
+    el = float(np.asarray(elevation, dtype=float))
+    ce, se = math.cos(el), math.sin(el)
 
     def neg(a):
-        return -float(srp_phat(Xw, freqs, mics, c, np.array([a]), elevation)[0])
+        u = np.array([[ce * math.cos(a), ce * math.sin(a), se]])  # unit_vectors(a, el)
+        tau = (u @ mt) / c
+        return -float(srp_from_steering(np.exp(phase * tau[:, :, None]), Xw)[0])
 
-    r = minimize_scalar(
-        neg, bounds=(az0 - step, az0 + step), method="bounded", options={"xatol": 1e-5}
-    )
-    return float(r.x), -float(r.fun)
+    x, fx = _fminbound(neg, az0 - step, az0 + step, xatol=1e-5)
+    return float(x), -float(fx)
+
+
+def _fminbound(func, x1: float, x2: float, xatol: float = 1e-5, maxfun: int = 500):
+    """Minimum of ``func`` on ``[x1, x2]``: Brent's bounded golden-section / parabolic search.
+
+    Step for step the algorithm of ``scipy.optimize.minimize_scalar(method="bounded")``
+    (the same iterates and result), on Python floats instead of NumPy scalars, whose
+    per-operation overhead dominated the search.
+
+    Returns
+    -------
+    (x, f(x)) : tuple of float
+    """
+    sqrt_eps = math.sqrt(2.2e-16)
+    golden_mean = 0.5 * (3.0 - math.sqrt(5.0))
+    a, b = x1, x2
+    fulc = a + golden_mean * (b - a)
+    nfc, xf = fulc, fulc
+    rat = e = 0.0
+    x = xf
+    fx = func(x)
+    num = 1
+    ffulc = fnfc = fx
+    xm = 0.5 * (a + b)
+    tol1 = sqrt_eps * abs(xf) + xatol / 3.0
+    tol2 = 2.0 * tol1
+    while abs(xf - xm) > (tol2 - 0.5 * (b - a)):
+        golden = True
+        if abs(e) > tol1:  # try a parabolic fit
+            golden = False
+            r = (xf - nfc) * (fx - ffulc)
+            q = (xf - fulc) * (fx - fnfc)
+            p = (xf - fulc) * q - (xf - nfc) * r
+            q = 2.0 * (q - r)
+            if q > 0.0:
+                p = -p
+            q = abs(q)
+            r = e
+            e = rat
+            if (abs(p) < abs(0.5 * q * r)) and (p > q * (a - xf)) and (p < q * (b - xf)):
+                rat = (p + 0.0) / q
+                x = xf + rat
+                if ((x - a) < tol2) or ((b - x) < tol2):
+                    rat = tol1 * _sign_or_one(xm - xf)
+            else:
+                golden = True
+        if golden:
+            e = (a - xf) if xf >= xm else (b - xf)
+            rat = golden_mean * e
+        x = xf + _sign_or_one(rat) * max(abs(rat), tol1)
+        fu = func(x)
+        num += 1
+        if fu <= fx:
+            if x >= xf:
+                a = xf
+            else:
+                b = xf
+            fulc, ffulc = nfc, fnfc
+            nfc, fnfc = xf, fx
+            xf, fx = x, fu
+        else:
+            if x < xf:
+                a = x
+            else:
+                b = x
+            if (fu <= fnfc) or (nfc == xf):
+                fulc, ffulc = nfc, fnfc
+                nfc, fnfc = x, fu
+            elif (fu <= ffulc) or (fulc == xf) or (fulc == nfc):
+                fulc, ffulc = x, fu
+        xm = 0.5 * (a + b)
+        tol1 = sqrt_eps * abs(xf) + xatol / 3.0
+        tol2 = 2.0 * tol1
+        if num >= maxfun:
+            break
+    return xf, fx
+
+
+def _sign_or_one(v: float) -> float:
+    """``np.sign(v) + (v == 0)``: the sign of ``v``, 1 for zero."""
+    return 1.0 if v >= 0 else -1.0
 
 
 class SrpPhat:
@@ -178,17 +264,45 @@ def local_peaks(power: np.ndarray, grid: np.ndarray, min_rel: float = 0.5, min_s
     -------
     list of (azimuth, power)
     """
-    left, right = np.roll(power, 1), np.roll(power, -1)
-    idx = np.flatnonzero((power >= left) & (power > right) & (power >= min_rel * power.max()))
+    idx = np.flatnonzero(local_maxima(power, min_rel))
+    return separate_peaks(power, grid, idx, min_sep)
+
+
+def local_maxima(power: np.ndarray, min_rel: float = 0.5) -> np.ndarray:
+    """Mask of the local maxima of circular maps (the last axis) at least ``min_rel`` of their peak.
+
+    Parameters
+    ----------
+    power : (..., D) array
+    min_rel : float
+
+    Returns
+    -------
+    (..., D) bool array
+        ``p[i] >= p[i - 1]``, ``p[i] > p[i + 1]`` (circularly) and ``p[i] >= min_rel * max(p)``.
+    """
+    left = np.concatenate((power[..., -1:], power[..., :-1]), axis=-1)  # np.roll(power, 1)
+    right = np.concatenate((power[..., 1:], power[..., :1]), axis=-1)
+    top = min_rel * power.max(axis=-1, keepdims=True)
+    return (power >= left) & (power > right) & (power >= top)
+
+
+def separate_peaks(power: np.ndarray, grid: np.ndarray, idx: np.ndarray, min_sep: float):
+    """The maxima ``idx`` of a ``(D,)`` map, strongest first, thinned to ``min_sep`` apart.
+
+    Returns
+    -------
+    list of (azimuth, power)
+        Azimuths in radians, each at least ``min_sep`` from every stronger one kept.
+    """
     idx = idx[np.argsort(power[idx])[::-1]]
     out: list[tuple[float, float]] = []
-    kept = []
-    for i in idx:
-        a = grid[i]
-        if kept:
-            d = np.abs(np.mod(a - np.array(kept) + np.pi, 2 * np.pi) - np.pi)
-            if d.min() < min_sep:
-                continue
+    kept: list[float] = []
+    two_pi = 2 * np.pi
+    for a, p in zip(grid[idx].tolist(), power[idx].tolist(), strict=True):
+        # circular distance |wrap(a - k)| (the same float operations as np.mod on arrays)
+        if kept and min(abs((a - k + np.pi) % two_pi - np.pi) for k in kept) < min_sep:
+            continue
         kept.append(a)
-        out.append((float(a), float(power[i])))
+        out.append((a, p))
     return out

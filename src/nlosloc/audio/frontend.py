@@ -17,7 +17,8 @@ import numpy as np
 from nlosloc.audio.arrivals import (
     Arrival,
     ArrivalConfig,
-    estimate_band,
+    band_from_psd,
+    event_and_noise_psd,
     extract_arrivals,
     noise_reference,
 )
@@ -95,12 +96,12 @@ class EventAnalysis:
 
 def spectral_centroid(segment, noise, fs: float, band) -> float:
     """Centroid of an event's power above the noise within its band, Hz."""
-    from scipy.signal import welch
+    return centroid_from_psd(*event_and_noise_psd(segment, noise, fs), band)
 
-    nper = int(min(256, len(segment), len(noise)))
-    f, pe = welch(np.asarray(segment, dtype=float), fs, nperseg=nper, axis=0)
-    _, pn = welch(np.asarray(noise, dtype=float), fs, nperseg=nper, axis=0)
-    ex = np.maximum(pe.mean(axis=1) - pn.mean(axis=1), 0.0)
+
+def centroid_from_psd(f, pe, pn, band) -> float:
+    """:func:`spectral_centroid` from the PSDs of :func:`.arrivals.event_and_noise_psd`."""
+    ex = np.maximum(np.asarray(pe, dtype=float) - pn, 0.0)
     sel = (f >= band[0]) & (f <= band[1])
     if ex[sel].sum() <= 0:
         return float(np.sqrt(band[0] * band[1]))
@@ -168,8 +169,10 @@ def analyse_audio(session, cfg: FrontEndConfig | None = None, progress=None) -> 
             audio, fs, ev.start, prev_stop, cfg.noise_span, cfg.arrivals.lookback
         )
         seg = audio[ev.start : ev.start + int(cfg.arrivals.span * fs)]
-        band = estimate_band(seg, noise, fs, cfg.band_snr_db)
-        acfg = windows_for_band(cfg.arrivals, band, spectral_centroid(seg, noise, fs, band))
+        # the event's band and the centroid of its spectrum, from one pair of PSDs
+        psd = event_and_noise_psd(seg, noise, fs)
+        band = band_from_psd(*psd, fs, cfg.band_snr_db)
+        acfg = windows_for_band(cfg.arrivals, band, centroid_from_psd(*psd, band))
         ref = noise_reference(
             noise,
             fs,
@@ -196,13 +199,12 @@ def analyse_audio(session, cfg: FrontEndConfig | None = None, progress=None) -> 
             continue
         kept = [a for a in arrivals if not a.vertical]
         rejected = [a for a in arrivals if a.vertical]
-        for a in arrivals:
-            yaw = session.pose_at(a.onset)[2]
-            a.azimuth_map = float(wrap_angle(a.azimuth + yaw))
         t = kept[0].onset if kept else arrivals[0].onset
-        out.append(
-            EventAnalysis(ev, t, band, noise_power, kept, rejected, dmap, session.pose_at(t))
-        )
+        # the SLAM pose at every onset and at the event's time, in one interpolation
+        poses = session.pose_at(np.array([a.onset for a in arrivals] + [t]))
+        for a, yaw in zip(arrivals, poses[:-1, 2], strict=True):
+            a.azimuth_map = float(wrap_angle(a.azimuth + yaw))
+        out.append(EventAnalysis(ev, t, band, noise_power, kept, rejected, dmap, poses[-1].copy()))
         if progress:
             progress(k + 1, len(events))
     return out

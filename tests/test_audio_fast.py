@@ -1,0 +1,145 @@
+"""The front end's fast paths against the straightforward computations they replace (oracles)."""
+
+import numpy as np
+import pytest
+from scipy.optimize import minimize_scalar
+from scipy.signal import butter, sosfilt, welch
+
+from nlosloc.audio import arrivals, beamform, events
+from nlosloc.audio.events import EventConfig
+
+FS = 48000.0
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(12)
+
+
+def _ring(m=8, r=0.1):
+    phi = 2 * np.pi * np.arange(m) / m
+    return np.column_stack([r * np.cos(phi), r * np.sin(phi), np.zeros(m)])
+
+
+@pytest.mark.parametrize(("n", "nper"), [(4800, 256), (1917, 256), (300, 255), (101, 101)])
+@pytest.mark.parametrize(("dtype", "rtol"), [(np.float64, 1e-12), (np.float32, 1e-5)])
+def test_mean_psd_is_welch(rng, n, nper, dtype, rtol):
+    x = rng.normal(size=(n, 8)).astype(dtype)
+    f, p = welch(x, FS, nperseg=nper, axis=0)
+    f2, p2 = arrivals.mean_psd(x, FS, nper)
+    np.testing.assert_array_equal(f2, f)
+    np.testing.assert_allclose(p2, p.mean(axis=1), rtol=rtol)
+
+
+def test_fminbound_takes_scipys_steps(rng):
+    for _ in range(200):
+        c = rng.normal(size=5)
+
+        def f(a, c=c):
+            return float(np.sin(c[0] * a + c[1]) * c[2] + c[3] * a * a + c[4] * np.cos(5 * a))
+
+        lo = rng.uniform(-2, 2)
+        hi = lo + rng.uniform(1e-3, 2)
+        r = minimize_scalar(f, bounds=(lo, hi), method="bounded", options={"xatol": 1e-5})
+        assert beamform._fminbound(f, lo, hi, xatol=1e-5) == (r.x, r.fun)
+
+
+@pytest.mark.parametrize("band", [(187.5, 3000.0), (700.0, 21562.5)])
+def test_band_spectra_are_the_fft_at_the_band(rng, band):
+    frames = rng.normal(size=(30, 8, 48))
+    X, f, power = arrivals._band_spectra(frames, FS, band)
+    win = np.hanning(50)[1:-1]
+    ref = np.fft.rfft(frames * win, 64, axis=-1)
+    fb = np.fft.rfftfreq(64, 1 / FS)
+    sel = (fb >= band[0]) & (fb <= band[1])
+    np.testing.assert_array_equal(f, fb[sel])
+    np.testing.assert_allclose(X, ref[..., sel], rtol=1e-12, atol=1e-12)
+    p_ref = 2.0 * (np.abs(ref[..., sel]) ** 2).sum(-1).mean(-1) / (64 * (win**2).sum())
+    np.testing.assert_allclose(power, p_ref, rtol=1e-12)
+
+
+def test_lead_octave_power_is_the_filtered_smoothed_power(rng):
+    audio = rng.normal(size=(3 * events._BLOCK + 123, 8)).astype(np.float32)
+    cfg = EventConfig()
+    sos = butter(2, (500 / np.sqrt(2), 500 * np.sqrt(2)), "bandpass", fs=FS, output="sos")
+    ref = events.smoothed_power(sosfilt(sos, np.asarray(audio, float), axis=0), FS, 2 / 500, 0.0)
+    np.testing.assert_allclose(events._lead_octave_power(audio, FS, 500.0, cfg), ref, rtol=1e-12)
+
+
+def test_floor_model_crossings_are_those_of_noise_floor(rng):
+    power = rng.gamma(4.0, 1.0, size=48000) * np.linspace(1, 3, 48000)
+    power[20000:20100] *= 30
+    cfg = EventConfig()
+    _, thr, _ = events.noise_floor(power, FS, cfg)
+    model = events._FloorModel.fit(power, FS, cfg)
+    np.testing.assert_array_equal(model.above(power), np.flatnonzero(power > thr))
+
+
+def _local_peaks_loop(power, grid, min_rel, min_sep):
+    """The original loop over np.roll'ed maps."""
+    left, right = np.roll(power, 1), np.roll(power, -1)
+    idx = np.flatnonzero((power >= left) & (power > right) & (power >= min_rel * power.max()))
+    idx = idx[np.argsort(power[idx])[::-1]]
+    out, kept = [], []
+    for i in idx:
+        a = grid[i]
+        if kept and np.abs(np.mod(a - np.array(kept) + np.pi, 2 * np.pi) - np.pi).min() < min_sep:
+            continue
+        kept.append(a)
+        out.append((float(a), float(power[i])))
+    return out
+
+
+def test_local_peaks_match_the_loop(rng):
+    grid = np.deg2rad(np.arange(360.0))
+    maps = np.abs(np.fft.irfft(rng.normal(size=(40, 30)) + 1j * rng.normal(size=(40, 30)), 360))
+    mask = beamform.local_maxima(maps, 0.6)
+    for p, m in zip(maps, mask, strict=True):
+        ref = _local_peaks_loop(p, grid, 0.6, np.deg2rad(10.0))
+        assert beamform.local_peaks(p, grid, 0.6, np.deg2rad(10.0)) == ref
+        assert beamform.separate_peaks(p, grid, np.flatnonzero(m), np.deg2rad(10.0)) == ref
+
+
+def _leading_edge_loop(y, coarse, noise_sd, span, frac=0.25):
+    """The original per-sample search for the first strong peak."""
+    a = np.abs(np.asarray(y, dtype=float))
+    i0 = max(int(np.floor(coarse)) - 4, 1)
+    i1 = min(int(np.ceil(coarse)) + span, len(a) - 1)
+    if i1 - i0 < 3:
+        return float(coarse)
+    top = a[i0:i1].max()
+    peaks = [
+        i for i in range(i0, i1) if a[i] >= a[i - 1] and a[i] >= a[i + 1] and a[i] >= 0.5 * top
+    ]
+    if not peaks:
+        return float(coarse)
+    thr = max(frac * a[peaks[0]], 3.0 * noise_sd)
+    j = peaks[0]
+    while j > 0 and a[j] >= thr:
+        j -= 1
+    if a[j] >= thr:
+        return float(coarse)
+    return float(j + (thr - a[j]) / max(a[j + 1] - a[j], 1e-300))
+
+
+def test_leading_edge_matches_the_loop(rng):
+    for _ in range(2000):
+        y = rng.normal(size=int(rng.integers(5, 200)))
+        if rng.random() < 0.3:
+            y = np.round(y, 1)  # ties
+        args = (rng.uniform(0, len(y)), rng.uniform(0, 1), int(rng.integers(1, 60)))
+        assert arrivals.leading_edge(y, *args) == _leading_edge_loop(y, *args)
+
+
+def test_single_precision_map_is_the_srp(rng):
+    mics, fs, nfft = _ring(), FS, 64
+    f = np.fft.rfftfreq(nfft, 1 / fs)
+    sel = (f >= 700.0) & (f <= 12000.0)
+    x = rng.normal(size=(20, 8, sel.sum())) + 1j * rng.normal(size=(20, 8, sel.sum()))
+    xw = x / np.abs(x)
+    grid = np.deg2rad(np.arange(360.0))
+    steer = arrivals._all_bins_steering_real(tuple(mics.ravel()), 343.0, nfft, fs, grid[1], (0.0,))
+    i = np.flatnonzero(sel)
+    fast = arrivals._srp_map_single(xw, steer[i[0] : i[-1] + 1])
+    ref = np.array([beamform.srp_phat(w, f[sel], mics, 343.0, grid) for w in xw])
+    np.testing.assert_allclose(fast, ref, rtol=0, atol=1e-6)
