@@ -19,6 +19,7 @@ import functools
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.ndimage import minimum_filter1d
 
 from nlosloc.audio.beamform import (
     local_maxima,
@@ -669,14 +670,33 @@ def extract_arrivals(
     sl = srp[loud]
     # the directions whose power rose over what they held (and over the noise's share)
     rising = dpow[loud] > np.maximum(past_all[loud], floor_k[loud, None]) * rise
+    # ... or rose again, by as much, over the valley since an earlier arrival from there: a
+    # later path through the same edge or off the same wall arrives from the direction of
+    # one already found, while that one's energy is still within memory
+    span = 3 * mem
+    valley = np.full_like(dpow, np.inf)
+    if len(dpow) > 1:
+        run = minimum_filter1d(dpow, span, axis=0, origin=(span - 1) // 2, mode="nearest")
+        valley[1:] = run[:-1]
+    prev = np.vstack([dpow[:1], dpow[:-1]])
+    # (in the plane only: with a vertical aperture a renewed rise from an arrival's azimuth
+    # is mostly its floor or ceiling echo, measured as a tail and judged by its elevation)
+    planar = np.ptp(mics[:, 2]) <= 0.01
+    again = (
+        planar
+        & ~rising
+        & (dpow[loud] > np.maximum(valley[loud], floor_k[loud, None]) * rise)
+        & (dpow[loud] >= prev[loud])
+        & (dpow[loud] > 0.25 * past_all[loud])
+    )
     # the map's local maxima of each window (as local_peaks); only windows where one of
     # them rises can hold a candidate, so only those are sorted and thinned
     peak = local_maxima(sl, min_rel=0.6)
-    for r in np.flatnonzero((peak & rising).any(axis=1)).tolist():
+    for r in np.flatnonzero((peak & (rising | again)).any(axis=1)).tolist():
         k = int(loud[r])
         for az, _ in separate_peaks(sl[r], grid, np.flatnonzero(peak[r]), cfg.same_direction):
             i = int(round(az / cfg.grid_step)) % len(grid)
-            if not rising[r, i]:
+            if not (rising[r, i] or again[r, i]):
                 continue
             # a real arrival holds its direction while the window slides over it
             nxt = srp[k + 1 : k + 1 + persist]
@@ -685,27 +705,37 @@ def extract_arrivals(
             near = np.take(nxt, np.arange(i - tol, i + tol + 1) % len(grid), axis=1).max(axis=1)
             held = np.mean(near >= 0.7 * nxt.max(axis=1))
             if held >= 0.75 and nxt.max() > coh_floor:
-                candidates.append((times[k], az))
+                candidates.append((times[k], az, bool(again[r, i])))
     arrivals: list[Arrival] = []
     cache: dict = {}
     fl = int(round(cfg.frame * fs))
     vertical_aperture = np.ptp(mics[:, 2]) > 0.01
-    for tc, az in candidates:
+    for tc, az, anew in candidates:
         # the tail of an arrival already found (with a vertical aperture, measure it anyway:
-        # it may be a floor or ceiling echo, to be recognised and rejected)
-        tail = any(
-            abs(np.angle(np.exp(1j * (az - x.azimuth)))) < cfg.same_direction
-            and 0 <= tc - (x.onset - t0 - a / fs) < cfg.same_time + cfg.frame
+        # it may be a floor or ceiling echo, to be recognised and rejected) -- unless its
+        # power rose anew over the valley after that arrival
+        before = [
+            x.onset - t0 - a / fs
             for x in arrivals
             if not x.vertical
-        )
+            and abs(np.angle(np.exp(1j * (az - x.azimuth)))) < cfg.same_direction
+            and 0 <= tc - (x.onset - t0 - a / fs) < cfg.same_time + cfg.frame
+        ]
+        tail = bool(before) and not anew
         if tail and not vertical_aperture:
             continue
+        if anew and not before:
+            # a renewed rise counts only in the direction of an arrival already found
+            continue
+        # a new arrival from an earlier one's direction is timed after that one's pulse
+        not_before = int(round((max(before) + 0.75 * cfg.frame) * fs)) if before and anew else 0
         # (in the plane, a candidate whose onset and grid direction already make it the same
         # as an arrival found is dropped before its direction is refined)
         known = [] if vertical_aperture else [(x.onset, x.azimuth) for x in arrivals]
-        arr = _measure(seg, fs, mics, c, band, noise, az, tc, fl, cfg, cache, known, t0 + a / fs)
-        if arr is None:
+        arr = _measure(
+            seg, fs, mics, c, band, noise, az, tc, fl, cfg, cache, known, t0 + a / fs, not_before
+        )
+        if arr is None or not 0.0 <= arr.onset <= seg.shape[0] / fs:
             continue
         arr.onset += t0 + a / fs
         same = any(
@@ -732,7 +762,20 @@ def _steering_cached(cache: dict, mics, c, freqs, azimuth, elevation):
 
 
 def _measure(
-    seg, fs, mics, c, band, noise, az, tc, fl, cfg: ArrivalConfig, cache=None, known=(), t0=0.0
+    seg,
+    fs,
+    mics,
+    c,
+    band,
+    noise,
+    az,
+    tc,
+    fl,
+    cfg: ArrivalConfig,
+    cache=None,
+    known=(),
+    t0=0.0,
+    not_before: int = 0,
 ):
     """Onset, refined direction, level and spectrum of one candidate arrival.
 
@@ -740,12 +783,13 @@ def _measure(
     same as one of ``known`` (``(onset, azimuth)`` pairs, session time): its onset
     (``t0`` is the session time of ``seg[0]``) within ``cfg.same_time`` of one and
     its direction, whatever the refinement within a grid step does, within
-    ``cfg.same_direction``.
+    ``cfg.same_direction``. The onset is sought from sample ``not_before`` of
+    ``seg`` on (after an earlier arrival from the same direction).
     """
     cache = {} if cache is None else cache
     n = seg.shape[0]
     # onset: AIC on the beam toward the candidate over [window start - 1.5 frames, + 1 frame]
-    lo = max(int(round(tc * fs)) - int(1.5 * fl), 0)
+    lo = max(int(round(tc * fs)) - int(1.5 * fl), 0, int(not_before))
     hi = min(int(round(tc * fs)) + fl + fl // 2, n)
     if hi - lo < 16:
         return None
