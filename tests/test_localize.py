@@ -107,3 +107,30 @@ def test_a_1_khz_pulse_band_limited_to_3_khz(k):
     res = localize(sim.session, LocalizeConfig(method="physics"))
     assert [e.kind for e in res.events] == ["los" if k == 1 else "nlos"] * 3
     assert errors_against_truth(res, sim.session.truth)[-1] <= 0.3
+
+
+def test_baselines_run_in_the_same_filter():
+    # direct-only takes the diffracted first arrival for the direct sound: it points at the
+    # edge, not behind it; visual-only never hears, so without a detection it cannot find an
+    # NLOS target; physics does, on the same session
+    import numpy as np
+
+    from nlosloc.localize import LocalizeConfig, errors_against_truth, localize
+    from nlosloc.scene import load_scene
+    from nlosloc.simulate import simulate
+
+    sim = simulate(load_scene("chamber:6"))
+    err = {}
+    for m in ("physics", "direct-only", "visual-only"):
+        res = localize(sim.session, LocalizeConfig(method=m))
+        assert res.to_json()["method"] == m
+        err[m] = errors_against_truth(res, sim.session.truth)[-1]
+        if m == "direct-only":
+            e = res.events[-1]
+            origin = e.observation.origin
+            bearing = np.arctan2(e.y - origin[1], e.x - origin[0])
+            first = e.observation.analysis.first.azimuth_map
+            assert abs(np.angle(np.exp(1j * (bearing - first)))) < np.deg2rad(3.0)
+    assert err["physics"] <= 0.15
+    assert err["direct-only"] > 0.5
+    assert err["visual-only"] > 0.5
