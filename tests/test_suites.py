@@ -50,7 +50,8 @@ def test_one_case_end_to_end():
     assert r["doa"]
     assert all(abs(d["ours_deg"]) < 3.0 for d in r["doa"])
     st = r["timing"]["physics"]["stages"]
-    assert {"front end", "perception", "auditory likelihood", "filter"} <= set(st)
+    assert {"event detection", "beamforming", "arrival extraction"} <= set(st)
+    assert {"perception", "auditory likelihood", "filter"} <= set(st)
 
 
 def _fake(suite, method, errors, truth_los, angles, clicks):
@@ -73,7 +74,7 @@ def _fake(suite, method, errors, truth_los, angles, clicks):
             "events": len(events),
             "frames": 10,
             "stages": {
-                "front end": {"seconds": 0.02 * len(events), "calls": 1},
+                "event detection": {"seconds": 0.02 * len(events), "calls": 1},
                 "camera likelihood": {"seconds": 0.01, "calls": 10},
             },
         }
@@ -112,7 +113,7 @@ def test_summary_figures_by_hand():
     assert [b["n"] for b in m["by_nlos_angle"]] == [1, 1, 1, 1, 1]
     assert s["suites"]["chamber"]["decisions"]["accuracy"] == 1.0
     t = s["timing"]["physics"]
-    assert t["per_event_ms"]["front end"] == pytest.approx(20.0)
+    assert t["per_event_ms"]["event detection"] == pytest.approx(20.0)
     assert t["per_frame_ms"]["camera likelihood"] == pytest.approx(1.0)
 
 

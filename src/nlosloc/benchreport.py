@@ -146,7 +146,7 @@ def _doa(rows: list[dict]) -> list[dict]:
 
 def _timing(results: list[dict]) -> dict:
     """Mean seconds per stage, per sound event and per camera frame, for each method."""
-    frame_stages = ("camera predict", "camera likelihood", "camera update")
+    frame_stages = ("camera predict", "camera likelihood", "camera update", "mapping")
     acc: dict = {}
     for r in results:
         for m, t in r["timing"].items():
@@ -244,7 +244,14 @@ DOA_COLUMNS = (
 
 def timing_rows(summary: dict) -> list[tuple]:
     """One row per method: ms per event per stage, and per camera frame."""
-    stages = ("front end", "perception", "auditory likelihood", "filter", "mapping")
+    stages = (
+        "event detection",
+        "beamforming",
+        "arrival extraction",
+        "perception",
+        "auditory likelihood",
+        "filter",
+    )
     rows = []
     for m, t in sorted(summary["timing"].items(), key=lambda kv: _method_order(kv[0])):
         pe = t["per_event_ms"]
@@ -261,13 +268,14 @@ def timing_rows(summary: dict) -> list[tuple]:
 
 TIMING_COLUMNS = (
     "method",
-    "front end (ms/event)",
+    "event detection (ms/event)",
+    "beamforming",
+    "arrival extraction",
     "perception",
     "auditory likelihood",
     "filter",
-    "mapping",
     "all (ms/event)",
-    "camera (ms/frame)",
+    "camera + map (ms/frame)",
 )
 
 

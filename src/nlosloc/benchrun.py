@@ -76,7 +76,7 @@ def _session_stage_ms(session, cfg, repeat: int = 2) -> dict:
     _, timer, res = best
     frames = max(sum(s.detections is not None for s in session.scans), 1)
     events = max(len(res.events), 1)
-    frame_stages = ("camera predict", "camera likelihood", "camera update")
+    frame_stages = ("camera predict", "camera likelihood", "camera update", "mapping")
     per_event = {k: 1e3 * v / events for k, v in timer.seconds.items() if k not in frame_stages}
     per_frame = {k: 1e3 * v / frames for k, v in timer.seconds.items() if k in frame_stages}
     tracemalloc.start()
@@ -174,12 +174,14 @@ def tables(part: str, res) -> list:
         cols = (
             "grid / mics",
             "cells",
-            "front end",
+            "event detection",
+            "beamforming",
+            "arrival extraction",
             "perception",
             "auditory likelihood",
             "filter",
             "all (ms/event)",
-            "camera (ms/frame)",
+            "camera + map (ms/frame)",
             "peak (MiB)",
         )
 
@@ -190,7 +192,14 @@ def tables(part: str, res) -> list:
                 str(r["cells"]),
                 *(
                     f"{pe.get(k, 0.0):.1f}"
-                    for k in ("front end", "perception", "auditory likelihood", "filter")
+                    for k in (
+                        "event detection",
+                        "beamforming",
+                        "arrival extraction",
+                        "perception",
+                        "auditory likelihood",
+                        "filter",
+                    )
                 ),
                 f"{r['per_event_total_ms']:.1f}",
                 f"{r['per_frame_total_ms']:.2f}",

@@ -147,15 +147,14 @@ def observe_session(
         A map to accumulate the scans into; given, it ends holding every scan
         of the session (so the caller need not build it again).
     timer : nlosloc.timing.StageTimer, optional
-        Adds the time of the front end and of perception.
+        Adds the time of the front end's stages and of perception.
 
     Returns
     -------
     list of EventObservation
     """
     cfg = cfg or ObserveConfig()
-    with stage(timer, "front end"):
-        analyses = analyse_audio(session, cfg.frontend)
+    analyses = analyse_audio(session, cfg.frontend, timer=timer)
     grid = OccupancyGrid(resolution=cfg.resolution) if occupancy is None else occupancy
     scans = sorted(session.scans, key=lambda s: s.t)
     t_lo, t_hi = session.poses[0, 0], session.poses[-1, 0]

@@ -32,6 +32,7 @@ from nlosloc.audio.beamform import (
     unit_vectors,
     whitened_spectra,
 )
+from nlosloc.timing import stage
 
 
 @dataclass(frozen=True)
@@ -609,6 +610,7 @@ def extract_arrivals(
     cfg: ArrivalConfig | None = None,
     t0: float = 0.0,
     earliest: int = 0,
+    timer=None,
 ):
     """Arrivals of the event whose first crossing of the detector is at sample ``start``.
 
@@ -637,6 +639,8 @@ def extract_arrivals(
         Session time of sample 0, s.
     earliest : int
         First sample that may belong to this event (e.g. the previous event's end).
+    timer : nlosloc.timing.StageTimer, optional
+        Adds the direction map's time as ``beamforming``.
 
     Returns
     -------
@@ -651,7 +655,8 @@ def extract_arrivals(
     b = min(start + int(round(cfg.span * fs)), audio.shape[0])
     seg = np.asarray(audio[a:b], dtype=float)
     thr = max(noise.power, 1e-300) * 10 ** (cfg.min_snr_db / 10)
-    times, grid, srp, power = direction_map(seg, fs, mics, c, band, cfg, min_power=thr)
+    with stage(timer, "beamforming"):
+        times, grid, srp, power = direction_map(seg, fs, mics, c, band, cfg, min_power=thr)
     coh_floor = 1.2 * noise.coherence
     noise = max(noise.power, 1e-300)
     # directional power: the window's power shared out by the SRP map

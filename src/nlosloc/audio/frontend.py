@@ -10,6 +10,7 @@ through the SLAM pose at each arrival's onset.
 from __future__ import annotations
 
 import dataclasses
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -25,6 +26,7 @@ from nlosloc.audio.arrivals import (
 from nlosloc.audio.events import EventConfig, SoundEvent, detect_events
 from nlosloc.audio.spectra import diffraction_loss
 from nlosloc.geometry import wrap_angle
+from nlosloc.timing import stage
 
 
 @dataclass(frozen=True)
@@ -144,7 +146,9 @@ def _noise_segment(audio, fs, start, prev_stop, span, lookback):
     return audio[a:b]
 
 
-def analyse_audio(session, cfg: FrontEndConfig | None = None, progress=None) -> list[EventAnalysis]:
+def analyse_audio(
+    session, cfg: FrontEndConfig | None = None, progress=None, timer=None
+) -> list[EventAnalysis]:
     """Run the auditory front end over a session.
 
     Parameters
@@ -153,6 +157,10 @@ def analyse_audio(session, cfg: FrontEndConfig | None = None, progress=None) -> 
     cfg : FrontEndConfig, optional
     progress : callable, optional
         ``progress(done, total)`` after each event.
+    timer : nlosloc.timing.StageTimer, optional
+        Adds the time of event detection, of beamforming (the short-time
+        direction maps) and of the rest of arrival extraction (band, noise,
+        onsets, direction refinement, spectra).
 
     Returns
     -------
@@ -161,9 +169,12 @@ def analyse_audio(session, cfg: FrontEndConfig | None = None, progress=None) -> 
     """
     cfg = cfg or FrontEndConfig()
     audio, fs = session.audio, session.sample_rate
-    events = detect_events(audio, fs, cfg.events)
+    with stage(timer, "event detection"):
+        events = detect_events(audio, fs, cfg.events)
     out = []
     prev_stop = 0
+    bf0 = timer.seconds.get("beamforming", 0.0) if timer is not None else 0.0
+    t_arrivals = time.perf_counter()
     for k, ev in enumerate(events):
         noise = _noise_segment(
             audio, fs, ev.start, prev_stop, cfg.noise_span, cfg.arrivals.lookback
@@ -192,6 +203,7 @@ def analyse_audio(session, cfg: FrontEndConfig | None = None, progress=None) -> 
             acfg,
             t0=session.start_time,
             earliest=prev_stop,
+            timer=timer,
         )
         noise_power = ref.power
         prev_stop = ev.stop
@@ -207,4 +219,9 @@ def analyse_audio(session, cfg: FrontEndConfig | None = None, progress=None) -> 
         out.append(EventAnalysis(ev, t, band, noise_power, kept, rejected, dmap, poses[-1].copy()))
         if progress:
             progress(k + 1, len(events))
+    if timer is not None:
+        # arrival extraction, less the beamforming already counted
+        spent = time.perf_counter() - t_arrivals
+        timer.seconds["arrival extraction"] += spent - (timer.seconds["beamforming"] - bf0)
+        timer.calls["arrival extraction"] += 1
     return out
