@@ -158,15 +158,26 @@ def tables(part: str, res) -> list:
                 bins = mv["by_nlos_angle"]
                 if any(b["n"] for b in bins):
                     angle.append((name, m, *(_cell(b) for b in bins)))
-        heads = []
+        snr = []
+        for name, v in s["suites"].items():
+            for m, mv in v["methods"].items():
+                if any(b["n"] for b in mv["by_snr"]):
+                    snr.append((name, m, *(_cell(b) for b in mv["by_snr"])))
+        heads, sheads = [], []
         for v in s["suites"].values():
             for mv in v["methods"].values():
                 heads = [f"{b['lo']:.0f}..{b['hi']:.0f} deg" for b in mv["by_nlos_angle"]]
+                sheads = [f"{b['lo']:.0f}..{b['hi']:.0f} dB" for b in mv["by_snr"]]
                 break
             break
         return [
             ("localization error per sound event", ACCURACY_COLUMNS, accuracy_rows(s)),
             ("median error (m, n) against the NLOS angle", ("suite", "method", *heads), angle),
+            (
+                "median error (m, n) against the first arrival's SNR",
+                ("suite", "method", *sheads),
+                snr,
+            ),
             ("direction of arrival beside the Cramér–Rao bound", DOA_COLUMNS, doa_rows(s)),
             ("time per stage over the suites", TIMING_COLUMNS, timing_rows(s)),
         ]
