@@ -724,8 +724,7 @@ def extract_arrivals(
             for x in arrivals
             if not x.vertical
             and abs(np.angle(np.exp(1j * (az - x.azimuth)))) < cfg.same_direction
-            # (a window starting up to a frame before an arrival's onset holds it too)
-            and -cfg.frame <= tc - (x.onset - t0 - a / fs) < cfg.same_time + cfg.frame
+            and 0 <= tc - (x.onset - t0 - a / fs) < cfg.same_time + cfg.frame
         ]
         tail = bool(before) and not anew
         if tail and not vertical_aperture:
