@@ -121,3 +121,19 @@ def test_an_arrival_every_cell_explains_does_not_favour_the_edge():
     # cells next to the edge explain it (as their specular) and they stand out
     strong = log_physics(XS, YS, A, EDGE, walls, 0.0, [(t_ew, az, 12.0)], None, band, C)
     assert _at(strong, 6.1, 2.05) - _at(strong, *T) > 3.0
+
+
+def test_knife_edge_table_is_the_fresnel_integrals():
+    from scipy.special import fresnel
+
+    from nlosloc.likelihood.physics import knife_edge_table
+
+    nus, loss = knife_edge_table()
+    nu = np.random.default_rng(0).uniform(-39.0, 39.0, 20000)
+    s_, c_ = fresnel(nu)
+    amp = np.abs(0.5 * (1 + 1j) * ((0.5 - c_) - 1j * (0.5 - s_)))
+    exact = -20 * np.log10(amp)
+    assert np.max(np.abs(np.interp(nu, nus, loss) - exact)) < 1e-3
+    # the known values: half the field (6.02 dB) grazing the edge, 0 dB well lit
+    assert np.interp(0.0, nus, loss) == pytest.approx(20 * np.log10(2), abs=1e-6)
+    assert np.interp(-30.0, nus, loss) == pytest.approx(0.0, abs=0.05)

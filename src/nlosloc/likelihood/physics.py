@@ -27,6 +27,7 @@ ray; the loss cue and a second viewpoint (the robot moving) carry the range.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -118,6 +119,24 @@ def receiver_angle(origin, edge: EdgeGeometry) -> tuple[float, float]:
     return theta_r, max(theta_r - np.pi, 1e-3)
 
 
+@lru_cache(maxsize=1)
+def knife_edge_table(step: float = 0.002, limit: float = 40.0):
+    """Fresnel knife-edge loss -20 log10 |F(nu)|, dB, tabulated over nu in [-limit, limit].
+
+    F(nu) = (1 + j)/2 [(1/2 - C(nu)) - j (1/2 - S(nu))] (C, S the Fresnel
+    integrals); interpolated linearly, the table is within 1e-3 dB of the
+    integrals (``tests/test_physics_paths.py``); beyond the limit the end values
+    hold (0 dB lit, over 40 dB deep in the shadow, where the loss is clipped
+    at 30 dB anyway).
+    """
+    from scipy.special import fresnel
+
+    nus = np.arange(-limit, limit + step / 2, step)
+    s_, c_ = fresnel(nus)
+    amp = np.abs(0.5 * (1 + 1j) * ((0.5 - c_) - 1j * (0.5 - s_)))
+    return nus, -20.0 * np.log10(np.maximum(amp, 1e-6))
+
+
 def _knife_edge_db(px, py, X, Y, edge: EdgeGeometry, freqs, c: float, mask):
     """How much the edge weakens a reflection whose last leg passes near it, dB (>= 0).
 
@@ -129,8 +148,6 @@ def _knife_edge_db(px, py, X, Y, edge: EdgeGeometry, freqs, c: float, mask):
     integrals): 1 well clear of the edge, 1/2 grazing it, 0 deep behind.
     Averaged in dB over ``freqs``. Only cells in ``mask`` are computed.
     """
-    from scipy.special import fresnel
-
     out = np.zeros(X.shape)
     if not mask.any():
         return out
@@ -150,11 +167,10 @@ def _knife_edge_db(px, py, X, Y, edge: EdgeGeometry, freqs, c: float, mask):
     near = nu_min < 4.0
     if near.any():
         acc = np.zeros(int(near.sum()))
+        nus, loss = knife_edge_table()
         for f in freqs:
             nu = sign[near] * np.sqrt(np.maximum(4.0 * delta[near] * f / c, 0.0))
-            s_, c_ = fresnel(nu)
-            amp = np.abs(0.5 * (1 + 1j) * ((0.5 - c_) - 1j * (0.5 - s_)))
-            acc += -20.0 * np.log10(np.maximum(amp, 1e-6))
+            acc += np.interp(nu, nus, loss)
         db[near] = np.minimum(acc / len(freqs), 30.0)
     out[mask] = db
     return out
