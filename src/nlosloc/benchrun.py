@@ -101,9 +101,9 @@ def bench_speed(
 ) -> dict:
     """Time per stage as the grid and the array grow, with peak memory.
 
-    The grid is the session's map plus the margin, capped at ``extent`` m a
-    side (5 cm cells); a first run fills the caches (BTM tables) so that the
-    times are those of a running localizer.
+    The grid is ``extent`` m a side (5 cm cells) about the session's map; a
+    first run fills the caches so that the times are those of a running
+    localizer.
     """
     from nlosloc.bench import ring_array
     from nlosloc.localize import LocalizeConfig, localize
@@ -117,7 +117,8 @@ def bench_speed(
     out = {"scene": spec, "by_grid": [], "by_mics": []}
     done = 0
     for ext in extents:
-        row = _session_stage_ms(session, LocalizeConfig(max_extent=ext))
+        # a margin as wide as the grid, so that the grid is the full ``ext`` a side
+        row = _session_stage_ms(session, LocalizeConfig(max_extent=ext, margin=ext))
         out["by_grid"].append({"extent_m": ext, **row})
         done += 1
         if progress:
