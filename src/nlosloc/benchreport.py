@@ -10,6 +10,23 @@ from __future__ import annotations
 import numpy as np
 
 
+def event_stages() -> tuple[str, ...]:
+    """The stages timed per sound event, in pipeline order (:mod:`nlosloc.timing`)."""
+    return (
+        "event detection",
+        "beamforming",
+        "arrival extraction",
+        "perception",
+        "auditory likelihood",
+        "filter",
+    )
+
+
+def frame_stages() -> tuple[str, ...]:
+    """The stages timed per camera frame (the map is updated with every frame's scan)."""
+    return ("camera predict", "camera likelihood", "camera update", "mapping")
+
+
 def _stats(errors) -> dict:
     """Median, mean and 90th percentile of finite errors, m, and their count."""
     e = np.asarray([x for x in errors if np.isfinite(x)], float)
@@ -146,7 +163,7 @@ def _doa(rows: list[dict]) -> list[dict]:
 
 def _timing(results: list[dict]) -> dict:
     """Mean seconds per stage, per sound event and per camera frame, for each method."""
-    frame_stages = ("camera predict", "camera likelihood", "camera update", "mapping")
+    per_frame = frame_stages()
     acc: dict = {}
     for r in results:
         for m, t in r["timing"].items():
@@ -163,10 +180,8 @@ def _timing(results: list[dict]) -> dict:
         out[m] = {
             "events": a["events"],
             "frames": a["frames"],
-            "per_event_ms": {
-                k: 1e3 * v / ev for k, v in a["stages"].items() if k not in frame_stages
-            },
-            "per_frame_ms": {k: 1e3 * v / fr for k, v in a["stages"].items() if k in frame_stages},
+            "per_event_ms": {k: 1e3 * v / ev for k, v in a["stages"].items() if k not in per_frame},
+            "per_frame_ms": {k: 1e3 * v / fr for k, v in a["stages"].items() if k in per_frame},
             "total_s": a["total_s"],
         }
     return out
@@ -244,14 +259,7 @@ DOA_COLUMNS = (
 
 def timing_rows(summary: dict) -> list[tuple]:
     """One row per method: ms per event per stage, and per camera frame."""
-    stages = (
-        "event detection",
-        "beamforming",
-        "arrival extraction",
-        "perception",
-        "auditory likelihood",
-        "filter",
-    )
+    stages = event_stages()
     rows = []
     for m, t in sorted(summary["timing"].items(), key=lambda kv: _method_order(kv[0])):
         pe = t["per_event_ms"]
@@ -266,17 +274,7 @@ def timing_rows(summary: dict) -> list[tuple]:
     return rows
 
 
-TIMING_COLUMNS = (
-    "method",
-    "event detection (ms/event)",
-    "beamforming",
-    "arrival extraction",
-    "perception",
-    "auditory likelihood",
-    "filter",
-    "all (ms/event)",
-    "camera + map (ms/frame)",
-)
+TIMING_COLUMNS = ("method", *event_stages(), "all (ms/event)", "camera + map (ms/frame)")
 
 
 def markdown_table(columns, rows) -> str:
@@ -284,6 +282,16 @@ def markdown_table(columns, rows) -> str:
     lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
     lines += ["| " + " | ".join(r) + " |" for r in rows]
     return "\n".join(lines)
+
+
+def _save(fig, path):
+    """Lay out, write and close a figure; returns its path."""
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
 
 
 def plot_suites(results: list[dict], summary: dict, out_dir) -> list:
@@ -323,11 +331,7 @@ def plot_suites(results: list[dict], summary: dict, out_dir) -> list:
         ax.grid(alpha=0.3)
     axes[0][0].set_ylabel("fraction of events")
     axes[0][-1].legend(fontsize=8)
-    fig.tight_layout()
-    p = out_dir / "error_cdf.png"
-    fig.savefig(p, dpi=110)
-    plt.close(fig)
-    written.append(p)
+    written.append(_save(fig, out_dir / "error_cdf.png"))
 
     fig, ax = plt.subplots(figsize=(6, 4))
     methods = sorted(
@@ -348,11 +352,7 @@ def plot_suites(results: list[dict], summary: dict, out_dir) -> list:
     ax.set_ylabel("error per event (m)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    p = out_dir / "error_vs_nlos_angle.png"
-    fig.savefig(p, dpi=110)
-    plt.close(fig)
-    written.append(p)
+    written.append(_save(fig, out_dir / "error_vs_nlos_angle.png"))
 
     fig, ax = plt.subplots(figsize=(7, 3.6))
     timing = summary["timing"]
@@ -366,9 +366,5 @@ def plot_suites(results: list[dict], summary: dict, out_dir) -> list:
     ax.axhline(30.0, color="k", ls="--", lw=1)
     ax.set_ylabel("ms per sound event")
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    p = out_dir / "time_per_stage.png"
-    fig.savefig(p, dpi=110)
-    plt.close(fig)
-    written.append(p)
+    written.append(_save(fig, out_dir / "time_per_stage.png"))
     return written

@@ -27,6 +27,8 @@ from nlosloc.benchreport import (
     TIMING_COLUMNS,
     accuracy_rows,
     doa_rows,
+    event_stages,
+    frame_stages,
     summarize,
     timing_rows,
 )
@@ -76,9 +78,9 @@ def _session_stage_ms(session, cfg, repeat: int = 2) -> dict:
     _, timer, res = best
     frames = max(sum(s.detections is not None for s in session.scans), 1)
     events = max(len(res.events), 1)
-    frame_stages = ("camera predict", "camera likelihood", "camera update", "mapping")
-    per_event = {k: 1e3 * v / events for k, v in timer.seconds.items() if k not in frame_stages}
-    per_frame = {k: 1e3 * v / frames for k, v in timer.seconds.items() if k in frame_stages}
+    fs = frame_stages()
+    per_event = {k: 1e3 * v / events for k, v in timer.seconds.items() if k not in fs}
+    per_frame = {k: 1e3 * v / frames for k, v in timer.seconds.items() if k in fs}
     tracemalloc.start()
     localize(session, cfg)
     peak = tracemalloc.get_traced_memory()[1] / 2**20
@@ -186,12 +188,7 @@ def tables(part: str, res) -> list:
         cols = (
             "grid / mics",
             "cells",
-            "event detection",
-            "beamforming",
-            "arrival extraction",
-            "perception",
-            "auditory likelihood",
-            "filter",
+            *event_stages(),
             "all (ms/event)",
             "camera + map (ms/frame)",
             "peak (MiB)",
@@ -202,17 +199,7 @@ def tables(part: str, res) -> list:
             return (
                 label,
                 str(r["cells"]),
-                *(
-                    f"{pe.get(k, 0.0):.1f}"
-                    for k in (
-                        "event detection",
-                        "beamforming",
-                        "arrival extraction",
-                        "perception",
-                        "auditory likelihood",
-                        "filter",
-                    )
-                ),
+                *(f"{pe.get(k, 0.0):.1f}" for k in event_stages()),
                 f"{r['per_event_total_ms']:.1f}",
                 f"{r['per_frame_total_ms']:.2f}",
                 f"{r['peak_mib']:.0f}",
