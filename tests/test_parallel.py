@@ -72,8 +72,11 @@ def finish_after_next(item):
         deadline = time.monotonic() + 20.0
         while not (Path(folder) / "1.done").exists() and time.monotonic() < deadline:
             time.sleep(0.01)
+    # the time is taken before the flag is raised, so job 0 (which waits for job 1's flag)
+    # always reports a later time than job 1
+    t = time.time()
     (Path(folder) / f"{i}.done").touch()
-    return i, time.time()
+    return i, t
 
 
 def test_seeds_give_different_sessions(serial):
