@@ -134,3 +134,47 @@ def test_baselines_run_in_the_same_filter():
     assert err["physics"] <= 0.15
     assert err["direct-only"] > 0.5
     assert err["visual-only"] > 0.5
+
+
+def test_grid_grows_with_the_map_seen_so_far():
+    # the walking robot sees more of the corridor as it goes: the grid (what was seen so far
+    # plus the margin) grows, and the kept fields all come back on the final grid
+    from nlosloc.localize import LocalizeConfig, localize, session_grid
+    from nlosloc.scene import load_scene
+    from nlosloc.simulate import simulate
+
+    sim = simulate(load_scene("corridor"))
+    cfg = LocalizeConfig(method="paper")
+    res = localize(sim.session, cfg, keep_beliefs=True)
+    full = session_grid(sim.session, cfg)
+    assert res.grid.shape == full.shape
+    assert res.grid.extent == pytest.approx(full.extent)
+    for e in res.events:
+        assert e.posterior.shape == e.prior.shape == e.log_likelihood.shape == res.grid.shape
+        assert e.posterior.sum() == pytest.approx(1.0)
+    # at the first click the robot had seen less: a smaller grid then, grown since
+    plain = localize(sim.session, cfg)
+    sizes = [e.grid.size for e in plain.events]
+    assert sizes[0] < sizes[-1] <= plain.grid.size
+    assert sizes == sorted(sizes)
+
+
+def test_regrid_gives_new_ground_the_typical_belief():
+    import numpy as np
+
+    from nlosloc.filter import Grid, GridFilter
+
+    small = Grid.covering((0.0, 1.0, 0.0, 1.0), 0.1, 0.0)
+    big = Grid.covering((0.0, 2.0, 0.0, 1.0), 0.1, 0.0)
+    prior = np.ones(small.shape)
+    prior[5, 5] = 101.0  # one supported cell; the rest alike
+    f = GridFilter(small, prior=prior)
+    f.regrid(big, new_cells="typical")
+    b = f.belief
+    assert b.sum() == pytest.approx(1.0)
+    # the new half holds the old cells' median density, not a floor
+    assert b[0, 15] == pytest.approx(b[0, 0])
+    assert b[5, 5] == pytest.approx(101.0 * b[0, 0])
+    f2 = GridFilter(small, prior=prior)
+    f2.regrid(big)
+    assert f2.belief[0, 15] < 1e-5 * f2.belief[0, 0]  # the floor

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from nlosloc.errors import NlosError
-from nlosloc.filter import Grid, GridFilter
+from nlosloc.filter import Grid, GridFilter, regrid, resample_nearest
 from nlosloc.likelihood.paper import log_diffraction, log_direct, log_reflection
 from nlosloc.likelihood.physics import PhysicsConfig, log_physics
 from nlosloc.likelihood.visual import log_camera
@@ -43,9 +43,9 @@ class LocalizeConfig:
     resolution : float
         Grid cell, m.
     margin : float
-        Grid margin beyond everything seen, m. A hidden target is by definition
-        beyond what the camera saw (a corridor's other arm, behind a wall), so
-        this reaches a few metres past it.
+        Grid margin beyond everything seen so far, m (the grid grows with the
+        map). A hidden target is by definition beyond what the camera saw (a
+        corridor's other arm, behind a wall), so this reaches a few metres past it.
     max_extent : float
         Largest grid side, m.
     speed : float
@@ -103,6 +103,7 @@ class EventResult:
     prior: np.ndarray | None = None
     posterior: np.ndarray | None = None
     report: object = None
+    grid: Grid | None = None
 
     def to_json(self) -> dict:
         """The spec's entry plus our extra keys (readers ignore those they do not know)."""
@@ -163,23 +164,62 @@ def errors_against_truth(result: LocalizeResult, truth: np.ndarray, window: floa
     return out
 
 
-def session_grid(session, cfg: LocalizeConfig) -> Grid:
-    """A grid over everything the session saw (scans, robot path) plus a margin."""
-    pts = [session.poses[:, 1:3]]
+def seen_points(session) -> list[tuple[float, np.ndarray]]:
+    """What the session saw, in time order: ``(t, points (N, 2))`` of poses and scan hits, m."""
+    out = [(float(t), session.poses[i : i + 1, 1:3]) for i, t in enumerate(session.poses[:, 0])]
     for s in session.scans:
         pose = session.pose_at(s.t)
         r = np.where(np.isfinite(s.ranges), s.ranges, np.nan)
         ang = pose[2] + s.angle_min + s.angle_increment * np.arange(len(r))
         ok = np.isfinite(r)
-        pts.append(
-            np.column_stack([pose[0] + r[ok] * np.cos(ang[ok]), pose[1] + r[ok] * np.sin(ang[ok])])
-        )
-    p = np.vstack(pts)
+        xy = np.column_stack([pose[0] + r[ok] * np.cos(ang[ok]), pose[1] + r[ok] * np.sin(ang[ok])])
+        out.append((float(s.t), xy))
+    out.sort(key=lambda x: x[0])
+    return out
+
+
+def session_grid(session, cfg: LocalizeConfig) -> Grid:
+    """A grid over everything the session saw (scans, robot path) plus a margin.
+
+    At most ``cfg.max_extent`` a side, about the centre of what was seen.
+    """
+    p = np.vstack([xy for _, xy in seen_points(session)])
     lo = p.min(axis=0) - cfg.margin
     hi = p.max(axis=0) + cfg.margin
     centre = 0.5 * (lo + hi)
     half = np.minimum(0.5 * (hi - lo), 0.5 * cfg.max_extent)
     return Grid.covering(np.array([centre - half, centre + half]), cfg.resolution, 0.0)
+
+
+class _GrowingGrid:
+    """The grid over what was seen up to a time plus the margin, within the session's grid.
+
+    On the session grid's lattice, so that growing moves whole cells.
+    """
+
+    def __init__(self, session, cfg: LocalizeConfig):
+        self.full = session_grid(session, cfg)
+        self.seen = seen_points(session)
+        self.margin = cfg.margin
+        self.resolution = cfg.resolution
+        self.k = 0
+        self.lo = np.full(2, np.inf)
+        self.hi = np.full(2, -np.inf)
+
+    def at(self, t: float) -> Grid:
+        """The grid at time ``t`` (never smaller than at an earlier time)."""
+        while self.k < len(self.seen) and (self.seen[self.k][0] <= t or np.isinf(self.lo[0])):
+            xy = self.seen[self.k][1]
+            if len(xy):
+                self.lo = np.minimum(self.lo, xy.min(axis=0))
+                self.hi = np.maximum(self.hi, xy.max(axis=0))
+            self.k += 1
+        x0, x1, y0, y1 = self.full.extent
+        lo = np.maximum(self.lo - self.margin, [x0, y0])
+        hi = np.minimum(self.hi + self.margin, [x1, y1])
+        return Grid.covering(
+            (lo[0], hi[0], lo[1], hi[1]), self.resolution, 0.0, anchor=self.full.corner
+        )
 
 
 def free_space(occupancy: OccupancyGrid, grid: Grid) -> np.ndarray:
@@ -308,18 +348,23 @@ def localize(
         observations = observe_session(session, cfg.observe, occupancy=occupancy, timer=timer)
     else:
         observations, occupancy = observed
-    with stage(timer, "mapping"):
-        grid = session_grid(session, cfg)
-        free = free_space(occupancy, grid)
-        filt = GridFilter(grid, speed=cfg.speed, free=free)
-    p_detect = session.p_detect if session.p_detect is not None else cfg.p_detect
-    # one timeline of camera frames and sound events
     camera = cfg.method != "direct-only"
     items = [(s.t, 0, s) for s in session.scans if camera and s.detections is not None]
     items += [(o.t, 1, o) for o in observations]
     items.sort(key=lambda x: (x[0], x[1]))
+    with stage(timer, "mapping"):
+        # the grid covers what was seen so far plus the margin, and grows with the map
+        growing = _GrowingGrid(session, cfg)
+        grid = growing.at(items[0][0] if items else session.poses[0, 0])
+        filt = GridFilter(grid, speed=cfg.speed, free=free_space(occupancy, grid))
+    p_detect = session.p_detect if session.p_detect is not None else cfg.p_detect
     results = []
     for done, (t, kind, item) in enumerate(items, start=1):
+        with stage(timer, "mapping"):
+            g = growing.at(t)
+            if g.extent != grid.extent:
+                filt.regrid(g, free=free_space(occupancy, g), new_cells="typical")
+                grid = g
         # eq. 1: the belief moves on to the observation's time
         with stage(timer, "filter" if kind == 1 else "camera predict"):
             filt.predict(t)
@@ -352,6 +397,7 @@ def localize(
             est = filt.estimate()
         results.append(
             EventResult(
+                grid=grid,
                 t=item.t,
                 kind=item.kind,
                 x=float(est.mean[0]),
@@ -368,4 +414,14 @@ def localize(
         )
         if progress:
             progress(done, len(items))
+    if keep_beliefs:
+        # every kept field on the final grid (the grid grew with the map)
+        for e in results:
+            if e.grid.extent != grid.extent:
+                e.prior = regrid(e.prior, e.grid, grid)
+                e.posterior = regrid(e.posterior, e.grid, grid)
+                if e.log_likelihood is not None:
+                    ll = e.log_likelihood
+                    e.log_likelihood = resample_nearest(ll, e.grid, grid, fill=float(ll.min()))
+            e.grid = grid
     return LocalizeResult(results, grid, cfg, filt.belief.copy())

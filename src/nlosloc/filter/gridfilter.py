@@ -257,7 +257,7 @@ class GridFilter:
         self._record("update", rep)
         return rep
 
-    def regrid(self, grid: Grid, *, free=None) -> None:
+    def regrid(self, grid: Grid, *, free=None, new_cells: str = "floor") -> None:
         """Move the belief onto a new grid (the map grew), conserving mass.
 
         Parameters
@@ -265,10 +265,30 @@ class GridFilter:
         grid : Grid
         free : (ny, nx) bool array_like, optional
             The free cells of the new grid (default: all).
+        new_cells : str
+            What the cells the old grid did not cover hold: ``floor``, the prior
+            floor (as :func:`~nlosloc.filter.predict` mixes in), or ``typical``,
+            the median of the old free cells' belief (ground just brought into the
+            grid is as likely as a cell that no observation has told apart).
         """
-        self._belief = regrid(self._belief, self.grid, grid, eps=self.config.eps)
+        if new_cells not in ("floor", "typical"):
+            raise FilterError(f"new_cells: expected 'floor' or 'typical', got {new_cells!r}")
+        space = FreeSpace(free, grid.shape)
+        if new_cells == "floor":
+            b = regrid(self._belief, self.grid, grid, eps=self.config.eps)
+        else:
+            b = regrid(self._belief, self.grid, grid, eps=0.0)
+            X, Y = np.meshgrid(grid.xs, grid.ys)
+            inside = self.grid.contains(np.column_stack([X.ravel(), Y.ravel()]))
+            old_free = self._belief[self.space.mask]
+            typical = float(np.median(old_free)) if old_free.size else 1.0 / grid.size
+            b = np.where(inside.reshape(grid.shape), b, typical)
+            if not space.all_free:
+                b = np.where(space.mask, b, 0.0)
+            b = normalize(b)
+        self._belief = b
         self.grid = grid
-        self.space = FreeSpace(free, grid.shape)
+        self.space = space
         self._record("regrid")
 
     # ------------------------------------------------------------------ output
