@@ -152,3 +152,12 @@ def test_bench_cli_suites_quick(tmp_path):
     assert data["suites"]["summary"]["suites"]["los"]["methods"]["physics"]["n"] == 12
     assert "| suite | method |" in md.read_text()
     assert (tmp_path / "figs" / "error_cdf.png").stat().st_size > 10_000
+
+
+def test_bench_cli_checks_outputs_before_running(tmp_path, capsys):
+    afile = tmp_path / "a-file"
+    afile.write_text("x")
+    assert main(["bench", "--only", "suites", "--json", str(tmp_path / "no" / "b.json")]) == 2
+    assert "no such folder" in capsys.readouterr().err
+    assert main(["bench", "--only", "suites", "--plots", str(afile)]) == 2
+    assert "not a folder" in capsys.readouterr().err

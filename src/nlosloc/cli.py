@@ -477,6 +477,12 @@ def _cmd_bench(args) -> int:
         raise NlosError(
             f"--suites: expected some of {', '.join(suite_names())}, got {args.suites!r}"
         )
+    # outputs are checked before minutes of work, not after
+    for f in (args.json, args.markdown):
+        if f is not None and not f.parent.is_dir():
+            raise NlosError(f"{f}: no such folder {f.parent}")
+    if args.plots is not None and args.plots.exists() and not args.plots.is_dir():
+        raise NlosError(f"{args.plots}: not a folder")
     console = Console(width=max(Console().width, 110))
     results, md = {}, ["# nlosloc bench", ""]
     for part in parts:
