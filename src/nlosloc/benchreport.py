@@ -27,6 +27,15 @@ def frame_stages() -> tuple[str, ...]:
     return ("camera predict", "camera likelihood", "camera update", "mapping")
 
 
+def split_stages(seconds: dict, events: int, frames: int) -> tuple[dict, dict]:
+    """Stage seconds -> (ms per sound event, ms per camera frame), each stage where it belongs."""
+    fs = frame_stages()
+    ev, fr = max(events, 1), max(frames, 1)
+    per_event = {k: 1e3 * v / ev for k, v in seconds.items() if k not in fs}
+    per_frame = {k: 1e3 * v / fr for k, v in seconds.items() if k in fs}
+    return per_event, per_frame
+
+
 def _stats(errors) -> dict:
     """Median, mean and 90th percentile of finite errors, m, and their count."""
     e = np.asarray([x for x in errors if np.isfinite(x)], float)
@@ -163,7 +172,6 @@ def _doa(rows: list[dict]) -> list[dict]:
 
 def _timing(results: list[dict]) -> dict:
     """Mean seconds per stage, per sound event and per camera frame, for each method."""
-    per_frame = frame_stages()
     acc: dict = {}
     for r in results:
         for m, t in r["timing"].items():
@@ -175,13 +183,12 @@ def _timing(results: list[dict]) -> dict:
                 a["stages"][k] = a["stages"].get(k, 0.0) + v["seconds"]
     out = {}
     for m, a in acc.items():
-        ev = max(a["events"], 1)
-        fr = max(a["frames"], 1)
+        per_event, per_frame = split_stages(a["stages"], a["events"], a["frames"])
         out[m] = {
             "events": a["events"],
             "frames": a["frames"],
-            "per_event_ms": {k: 1e3 * v / ev for k, v in a["stages"].items() if k not in per_frame},
-            "per_frame_ms": {k: 1e3 * v / fr for k, v in a["stages"].items() if k in per_frame},
+            "per_event_ms": per_event,
+            "per_frame_ms": per_frame,
             "total_s": a["total_s"],
         }
     return out

@@ -28,7 +28,7 @@ from nlosloc.benchreport import (
     accuracy_rows,
     doa_rows,
     event_stages,
-    frame_stages,
+    split_stages,
     summarize,
     timing_rows,
 )
@@ -78,9 +78,7 @@ def _session_stage_ms(session, cfg, repeat: int = 2) -> dict:
     _, timer, res = best
     frames = max(sum(s.detections is not None for s in session.scans), 1)
     events = max(len(res.events), 1)
-    fs = frame_stages()
-    per_event = {k: 1e3 * v / events for k, v in timer.seconds.items() if k not in fs}
-    per_frame = {k: 1e3 * v / frames for k, v in timer.seconds.items() if k in fs}
+    per_event, per_frame = split_stages(timer.seconds, events, frames)
     tracemalloc.start()
     localize(session, cfg)
     peak = tracemalloc.get_traced_memory()[1] / 2**20

@@ -178,12 +178,14 @@ def seen_points(session) -> list[tuple[float, np.ndarray]]:
     return out
 
 
-def session_grid(session, cfg: LocalizeConfig) -> Grid:
+def session_grid(session, cfg: LocalizeConfig, seen=None) -> Grid:
     """A grid over everything the session saw (scans, robot path) plus a margin.
 
-    At most ``cfg.max_extent`` a side, about the centre of what was seen.
+    At most ``cfg.max_extent`` a side, about the centre of what was seen
+    (``seen``: :func:`seen_points` of the session, if already at hand).
     """
-    p = np.vstack([xy for _, xy in seen_points(session)])
+    seen = seen_points(session) if seen is None else seen
+    p = np.vstack([xy for _, xy in seen])
     lo = p.min(axis=0) - cfg.margin
     hi = p.max(axis=0) + cfg.margin
     centre = 0.5 * (lo + hi)
@@ -198,8 +200,8 @@ class _GrowingGrid:
     """
 
     def __init__(self, session, cfg: LocalizeConfig):
-        self.full = session_grid(session, cfg)
         self.seen = seen_points(session)
+        self.full = session_grid(session, cfg, self.seen)
         self.margin = cfg.margin
         self.resolution = cfg.resolution
         self.k = 0

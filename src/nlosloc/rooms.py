@@ -708,8 +708,6 @@ def _noise_for_snr(lay: _Layout, centre_paths, rounds: int = 8, tol: float = 0.0
                     ArrivalConfig(), band, spectral_centroid(seg, noise, fs, band)
                 )
             onset = leading_edge(y, lay.lead, s * np.sqrt(frac), int(round(windows[k].frame * fs)))
-            if not np.isfinite(onset):  # the pulse within the noise: time it where it starts
-                onset = float(lay.lead)
             s0 = max(int(np.floor(onset)) - 4, 0)
             win = mics[:, s0 : s0 + int(round(windows[k].direction_window * fs))]
             ratios.append(np.mean([_band_power(w, fs, band) for w in win]) / frac)

@@ -686,9 +686,9 @@ def extract_arrivals(
     prev = np.vstack([dpow[:1], dpow[:-1]])
     # (in the plane only: with a vertical aperture a renewed rise from an arrival's azimuth
     # is mostly its floor or ceiling echo, measured as a tail and judged by its elevation)
-    planar = np.ptp(mics[:, 2]) <= 0.01
+    vertical_aperture = np.ptp(mics[:, 2]) > 0.01
     again = (
-        planar
+        (not vertical_aperture)
         & ~rising
         & (dpow[loud] > np.maximum(valley[loud], floor_k[loud, None]) * rise)
         & (dpow[loud] >= prev[loud])
@@ -714,7 +714,6 @@ def extract_arrivals(
     arrivals: list[Arrival] = []
     cache: dict = {}
     fl = int(round(cfg.frame * fs))
-    vertical_aperture = np.ptp(mics[:, 2]) > 0.01
     for tc, az, anew in candidates:
         # the tail of an arrival already found (with a vertical aperture, measure it anyway:
         # it may be a floor or ceiling echo, to be recognised and rejected) -- unless its
