@@ -137,3 +137,38 @@ def test_knife_edge_table_is_the_fresnel_integrals():
     # the known values: half the field (6.02 dB) grazing the edge, 0 dB well lit
     assert np.interp(0.0, nus, loss) == pytest.approx(20 * np.log10(2), abs=1e-6)
     assert np.interp(-30.0, nus, loss) == pytest.approx(0.0, abs=0.05)
+
+
+def test_knife_edge_loss_of_a_leg_is_the_band_mean_of_the_fresnel_integrals():
+    """A reflected leg passing the edge: the band's mean of -20 log10 |F(nu)| computed directly."""
+    from scipy.special import fresnel
+
+    from nlosloc.likelihood.physics import _knife_edge_db
+
+    rng = np.random.default_rng(3)
+    n = 4000
+    # reflection points on the floor y = 0 and cells beyond the edge, legs passing it closely
+    px, py = rng.uniform(4.0, 7.5, n), np.zeros(n)
+    X, Y = rng.uniform(4.5, 7.9, n), rng.uniform(0.5, 6.0, n)
+    freqs = np.linspace(700.0, 3800.0, 8)
+    got = _knife_edge_db(px, py, X, Y, EDGE, freqs, C, np.ones(n, bool))
+    E, u = EDGE.point, EDGE.solid_direction
+    P, x = np.stack([px, py], 1), np.stack([X, Y], 1)
+    leg = x - P
+    delta = np.hypot(*(E - P).T) + np.hypot(*(x - E).T) - np.hypot(*leg.T)
+    # blocked when the edge's wall, from E along u, crosses the leg
+    d_e = leg[:, 0] * (E[1] - P[:, 1]) - leg[:, 1] * (E[0] - P[:, 0])
+    d_u = leg[:, 0] * u[1] - leg[:, 1] * u[0]
+    blocked = np.sign(d_e) != np.sign(d_u)
+    nu = np.where(blocked, 1.0, -1.0)[:, None] * np.sqrt(4 * delta[:, None] * freqs / C)
+    s_, c_ = fresnel(nu)
+    amp = np.abs(0.5 * (1 + 1j) * ((0.5 - c_) - 1j * (0.5 - s_)))
+    exact = np.minimum((-20 * np.log10(amp)).mean(axis=1), 30.0)
+    near = np.sqrt(4 * delta * freqs[0] / C) < 4.0
+    assert near.sum() > 500 and (~near & blocked).sum() > 100 and (~near & ~blocked).sum() > 100
+    assert np.max(np.abs(got[near] - exact[near])) < 2e-3
+    # well clear of the edge: whole (0 dB) when lit, taken as 30 dB down in the shadow;
+    # the lit side's neglected ripple is |F| - 1 ~ 1 / (pi sqrt(2) |nu|), under 0.5 dB at |nu| > 4
+    far = ~near
+    assert np.allclose(got[far], np.where(blocked[far], 30.0, 0.0))
+    assert np.max(np.abs(got[far & ~blocked] - exact[far & ~blocked])) < 0.5

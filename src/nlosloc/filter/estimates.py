@@ -180,20 +180,14 @@ def modes(
     bits = 62 - max(int(math.ceil(math.log2(n + 1))), 1)
     key = np.round(s / s.max() * float(2**bits)).astype(np.int64) * (n + 1)
     key += n - np.arange(n, dtype=np.int64).reshape(ny, nx)
+    # steepest ascent among the 8 neighbours and the cell itself: the largest key of the
+    # 3 x 3 block, whose low part n - index names the cell it belongs to
+    # (separably, in integers: ndimage's filters pass through doubles, which drop the low part)
     padded = np.full((ny + 2, nx + 2), -1, dtype=np.int64)
     padded[1:-1, 1:-1] = key
-    # steepest ascent among the 8 neighbours and the cell itself
-    best = key.copy()
-    up = np.zeros((ny, nx), dtype=np.int64)  # flat offset to the best neighbour
-    for dy in (-1, 0, 1):
-        for dx in (-1, 0, 1):
-            if dy == dx == 0:
-                continue
-            nb = padded[1 + dy : 1 + dy + ny, 1 + dx : 1 + dx + nx]
-            higher = nb > best
-            best = np.where(higher, nb, best)
-            up[higher] = dy * nx + dx
-    ptr = np.arange(n, dtype=np.int64) + up.ravel()
+    rows = np.maximum(np.maximum(padded[:, :-2], padded[:, 1:-1]), padded[:, 2:])
+    best = np.maximum(np.maximum(rows[:-2], rows[1:-1]), rows[2:])
+    ptr = (n - best % (n + 1)).ravel()
     # pointer jumping to the root of every ascent path
     while True:
         nxt = ptr[ptr]

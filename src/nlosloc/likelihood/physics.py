@@ -166,12 +166,14 @@ def _knife_edge_db(px, py, X, Y, edge: EdgeGeometry, freqs, c: float, mask):
     db = np.where(sign > 0, 30.0, 0.0)
     near = nu_min < 4.0
     if near.any():
-        acc = np.zeros(int(near.sum()))
+        # nu(f) = nu(f_0) sqrt(f / f_0): the band's mean loss is a function of nu(f_0) alone,
+        # tabulated once on [-4, 4] every 0.002 (the table's step; rows of increasing nu,
+        # which np.interp walks fastest) and read for every leg
         nus, loss = knife_edge_table()
-        for f in freqs:
-            nu = sign[near] * np.sqrt(np.maximum(4.0 * delta[near] * f / c, 0.0))
-            acc += np.interp(nu, nus, loss)
-        db[near] = np.minimum(acc / len(freqs), 30.0)
+        grid = np.linspace(-4.0, 4.0, 4001)
+        scale = np.sqrt(np.asarray(freqs, float) / freqs[0])
+        mean = np.interp(scale[:, None] * grid[None, :], nus, loss).mean(axis=0)
+        db[near] = np.minimum(np.interp(sign[near] * nu_min[near], grid, mean), 30.0)
     out[mask] = db
     return out
 
@@ -329,7 +331,7 @@ def log_physics(
     X, Y = np.meshgrid(xs, ys)
     # NLOS angle of each cell behind the shadow boundary (positive into the hidden side)
     b0 = np.arctan2(*(E - A)[::-1])
-    psi = edge.side * np.angle(np.exp(1j * (np.arctan2(Y - E[1], X - E[0]) - b0)))
+    psi = edge.side * ((np.arctan2(Y - E[1], X - E[0]) - b0 + np.pi) % (2 * np.pi) - np.pi)
     theta_r, psi_max = receiver_angle(A, edge)
     r_s = np.hypot(X - E[0], Y - E[1])
     r_r = float(np.hypot(*(E - A)))
