@@ -165,7 +165,9 @@ def test_knife_edge_loss_of_a_leg_is_the_band_mean_of_the_fresnel_integrals():
     amp = np.abs(0.5 * (1 + 1j) * ((0.5 - c_) - 1j * (0.5 - s_)))
     exact = np.minimum((-20 * np.log10(amp)).mean(axis=1), 30.0)
     near = np.sqrt(4 * delta * freqs[0] / C) < 4.0
-    assert near.sum() > 500 and (~near & blocked).sum() > 100 and (~near & ~blocked).sum() > 100
+    assert near.sum() > 500
+    assert (~near & blocked).sum() > 100
+    assert (~near & ~blocked).sum() > 100
     assert np.max(np.abs(got[near] - exact[near])) < 2e-3
     # well clear of the edge: whole (0 dB) when lit, taken as 30 dB down in the shadow;
     # the lit side's neglected ripple is |F| - 1 ~ 1 / (pi sqrt(2) |nu|), under 0.5 dB at |nu| > 4
