@@ -19,7 +19,7 @@ import functools
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.ndimage import minimum_filter1d
+from scipy.ndimage import maximum_filter1d, minimum_filter1d
 
 from nlosloc.audio.beamform import (
     local_maxima,
@@ -697,35 +697,41 @@ def extract_arrivals(
     # the map's local maxima of each window (as local_peaks); only windows where one of
     # them rises can hold a candidate, so only those are sorted and thinned
     peak = local_maxima(sl, min_rel=0.6)
+    # a real arrival holds its direction while the window slides over it: the windows
+    # whose map, within +-tol of a direction, reaches 0.7 of its own peak (counted by a
+    # running sum over the windows, for any run of them)
+    top = srp.max(axis=1)
+    holds = maximum_filter1d(srp, 2 * tol + 1, axis=1, mode="wrap") >= 0.7 * top[:, None]
+    held_run = np.vstack([np.zeros((1, srp.shape[1]), int), np.cumsum(holds, axis=0)])
+    n_win = srp.shape[0]
     for r in np.flatnonzero((peak & (rising | again)).any(axis=1)).tolist():
         k = int(loud[r])
+        k1 = min(k + 1 + persist, n_win)
+        if k1 <= k + 1:
+            continue
         for az, _ in separate_peaks(sl[r], grid, np.flatnonzero(peak[r]), cfg.same_direction):
             i = int(round(az / cfg.grid_step)) % len(grid)
             if not (rising[r, i] or again[r, i]):
                 continue
-            # a real arrival holds its direction while the window slides over it
-            nxt = srp[k + 1 : k + 1 + persist]
-            if len(nxt) == 0:
-                continue
-            near = np.take(nxt, np.arange(i - tol, i + tol + 1) % len(grid), axis=1).max(axis=1)
-            held = np.mean(near >= 0.7 * nxt.max(axis=1))
-            if held >= 0.75 and nxt.max() > coh_floor:
+            held = (held_run[k1, i] - held_run[k + 1, i]) / (k1 - k - 1)
+            if held >= 0.75 and top[k + 1 : k1].max() > coh_floor:
                 candidates.append((times[k], az, bool(again[r, i])))
     arrivals: list[Arrival] = []
     cache: dict = {}
     fl = int(round(cfg.frame * fs))
     for tc, az, anew in candidates:
-        # the tail of an arrival already found (with a vertical aperture, measure it anyway:
-        # it may be a floor or ceiling echo, to be recognised and rejected) -- unless its
-        # power rose anew over the valley after that arrival
-        before = [
-            x.onset - t0 - a / fs
+        # the tail of an arrival already found, or a window from its direction that holds
+        # its onset (with a vertical aperture, measure it anyway: it may be a floor or
+        # ceiling echo, to be recognised and rejected) -- unless its power rose anew over
+        # the valley after that arrival
+        lag = [
+            (tc - (x.onset - t0 - a / fs), x.onset - t0 - a / fs)
             for x in arrivals
-            if not x.vertical
-            and abs(np.angle(np.exp(1j * (az - x.azimuth)))) < cfg.same_direction
-            and 0 <= tc - (x.onset - t0 - a / fs) < cfg.same_time + cfg.frame
+            if not x.vertical and abs(np.angle(np.exp(1j * (az - x.azimuth)))) < cfg.same_direction
         ]
-        tail = bool(before) and not anew
+        before = [o for d, o in lag if 0 <= d < cfg.same_time + cfg.frame]
+        holds = any(-cfg.frame <= d < 0 for d, _ in lag)
+        tail = (bool(before) or holds) and not anew
         if tail and not vertical_aperture:
             continue
         if anew and not before:
