@@ -198,31 +198,28 @@ def modes(
     lut = np.empty(n, dtype=np.int64)
     lut[roots] = np.arange(len(roots))
     label = lut[ptr]
-    # per basin: mass and moments about the root cell (for precision)
+    # per basin: mass, and the moments of those reported about the root cell (for precision)
     w = b.ravel()
     ry, rx = np.divmod(roots, nx)
-    iy, ix = np.divmod(np.arange(n), nx)
-    dx = (ix - rx[label]) * g.resolution
-    dy = (iy - ry[label]) * g.resolution
-    k = len(roots)
-    mass = np.bincount(label, weights=w, minlength=k)
+    mass = np.bincount(label, weights=w, minlength=len(roots))
     order = [j for j in np.argsort(-mass, kind="stable") if mass[j] >= min_mass and mass[j] > 0]
     if max_modes is not None:
         order = order[: int(max_modes)]
     if not order:
         return []
-    sums = {
-        name: np.bincount(label, weights=w * v, minlength=k)
-        for name, v in (("x", dx), ("y", dy), ("xx", dx * dx), ("xy", dx * dy), ("yy", dy * dy))
-    }
     out = []
     for j in order:
         m = mass[j]
+        cells = np.flatnonzero(label == j)
+        wj = w[cells]
+        iy, ix = np.divmod(cells, nx)
+        dx = (ix - rx[j]) * g.resolution
+        dy = (iy - ry[j]) * g.resolution
         # mu = E[d] + root; Sigma = E[d d^T] - E[d] E[d]^T
-        ex, ey = sums["x"][j] / m, sums["y"][j] / m
-        sxx = sums["xx"][j] / m - ex * ex
-        sxy = sums["xy"][j] / m - ex * ey
-        syy = sums["yy"][j] / m - ey * ey
+        ex, ey = (wj @ dx) / m, (wj @ dy) / m
+        sxx = (wj @ (dx * dx)) / m - ex * ex
+        sxy = (wj @ (dx * dy)) / m - ex * ey
+        syy = (wj @ (dy * dy)) / m - ey * ey
         pos = np.array([g.xs[rx[j]], g.ys[ry[j]]])
         out.append(
             Mode(
