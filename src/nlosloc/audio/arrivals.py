@@ -16,6 +16,7 @@ at its onset, and its level and magnitude spectrum taken from that beam.
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -832,7 +833,7 @@ def _measure(
         )
         p = _srp_map(Xw[None], steer[i[0] : i[-1] + 1])[0]
     peaks = local_peaks(p, grid, min_rel=0.5, min_sep=cfg.same_direction)
-    az1 = min(peaks, key=lambda q: abs(np.angle(np.exp(1j * (q[0] - az)))))[0]
+    az1 = min(peaks, key=lambda q: abs((q[0] - az + math.pi) % (2 * math.pi) - math.pi))[0]
     if not has_elevation and known:
         t = onset / fs + t0  # the onset the arrival would have (as extract_arrivals sets it)
         for xo, xa in known:

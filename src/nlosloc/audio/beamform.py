@@ -296,13 +296,14 @@ def separate_peaks(power: np.ndarray, grid: np.ndarray, idx: np.ndarray, min_sep
         Azimuths in radians, each at least ``min_sep`` from every stronger one kept.
     """
     idx = idx[np.argsort(power[idx])[::-1]]
-    out: list[tuple[float, float]] = []
-    kept: list[float] = []
-    two_pi = 2 * np.pi
-    for a, p in zip(grid[idx].tolist(), power[idx].tolist(), strict=True):
-        # circular distance |wrap(a - k)| (the same float operations as np.mod on arrays)
-        if kept and min(abs((a - k + np.pi) % two_pi - np.pi) for k in kept) < min_sep:
-            continue
-        kept.append(a)
-        out.append((a, p))
-    return out
+    a = grid[idx]
+    # which maxima lie within min_sep of which (circular distance |wrap(a_i - a_j)|)
+    close = np.abs((a[:, None] - a[None, :] + np.pi) % (2 * np.pi) - np.pi) < min_sep
+    keep = []
+    gone = np.zeros(len(idx), dtype=bool)
+    for i in range(len(idx)):
+        if not gone[i]:
+            # kept: every weaker maximum near it goes
+            keep.append(i)
+            gone |= close[i]
+    return list(zip(a[keep].tolist(), power[idx[keep]].tolist(), strict=True))
