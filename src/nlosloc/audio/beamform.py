@@ -117,16 +117,17 @@ def refine_azimuth(Xw, freqs, mics, c, az0: float, step: float, elevation=0.0):
     (azimuth, power) : tuple of float
         Radians (not wrapped) and the SRP there.
     """
-    mt = np.asarray(mics, dtype=float).T
-    # the same arithmetic as srp_phat() on one direction, with the constant parts hoisted
-    phase = -2j * np.pi * freqs[None, None, :]
+    m = np.asarray(mics, dtype=float)
+    # srp_phat() on one direction, with the constant parts hoisted
+    phase = -2j * np.pi * np.asarray(freqs, dtype=float)[None, :]
     el = float(np.asarray(elevation, dtype=float))
     ce, se = math.cos(el), math.sin(el)
+    norm = max(Xw.shape[0] ** 2 * Xw.shape[1], 1)
 
     def neg(a):
-        u = np.array([[ce * math.cos(a), ce * math.sin(a), se]])  # unit_vectors(a, el)
-        tau = (u @ mt) / c
-        return -float(srp_from_steering(np.exp(phase * tau[:, :, None]), Xw)[0])
+        u = np.array([ce * math.cos(a), ce * math.sin(a), se])  # unit_vectors(a, el)
+        y = (np.exp(phase * ((m @ u) / c)[:, None]) * Xw).sum(axis=0)  # (F,)
+        return -float((y.real**2 + y.imag**2).sum()) / norm
 
     x, fx = _fminbound(neg, az0 - step, az0 + step, xatol=1e-5)
     return float(x), -float(fx)
