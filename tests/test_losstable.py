@@ -36,3 +36,19 @@ def test_speed_of_sound_rescales_the_frequency_axis():
             assert np.interp(freqs[4:-4], f0, fresh[i, j]) == pytest.approx(
                 tab[i, j, 4:-4], abs=0.3
             )
+
+
+def test_bilinear_reading_is_scipys_regular_grid_interpolator():
+    """Inside the axes and beyond them (linear extrapolation from the edge cells)."""
+    from scipy.interpolate import RegularGridInterpolator
+
+    from nlosloc.likelihood.losstable import _bilinear
+
+    rng = np.random.default_rng(5)
+    xs, ys = np.linspace(1e-3, 1.2, 30), np.log(np.geomspace(0.2, 6.0, 5))
+    v = rng.normal(size=(30, 5)).cumsum(axis=0)
+    x = rng.uniform(-0.3, 1.5, 5000)
+    y = rng.uniform(ys[0] - 1.0, ys[-1] + 1.0, 5000)
+    ref = RegularGridInterpolator((xs, ys), v, bounds_error=False, fill_value=None)
+    got = _bilinear(xs, ys, v, x, y)
+    assert np.max(np.abs(got - ref(np.stack([x, y], axis=-1)))) < 1e-9

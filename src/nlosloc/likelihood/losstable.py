@@ -22,7 +22,6 @@ from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
-from scipy.interpolate import RegularGridInterpolator
 
 from nlosloc.propagation.btm import WedgeGeometry, btm_transfer_function
 
@@ -129,9 +128,33 @@ def tabulated_loss(psi, r_s, r_r, wedge_angle: float, theta_r: float, band, c: f
     sel = (freqs >= band[0]) & (freqs <= band[1])
     if not sel.any():
         sel = np.abs(freqs - 0.5 * (band[0] + band[1])) == np.min(np.abs(freqs - np.mean(band)))
-    interp = RegularGridInterpolator(
-        (psis, np.log(ells)), table[:, :, sel].mean(axis=2), bounds_error=False, fill_value=None
-    )
     ell = np.asarray(r_s) * r_r / (np.asarray(r_s) + r_r)
-    pts = np.stack([np.broadcast_to(psi, ell.shape), np.log(np.maximum(ell, 1e-3))], axis=-1)
-    return interp(pts)
+    return _bilinear(
+        psis,
+        np.log(ells),
+        _band_mean(table, sel),
+        np.broadcast_to(psi, ell.shape),
+        np.log(np.maximum(ell, 1e-3)),
+    )
+
+
+def _band_mean(table: np.ndarray, sel: np.ndarray) -> np.ndarray:
+    """The table's mean over the selected frequency columns, ``(n_psi, n_L)``."""
+    return table[:, :, sel].mean(axis=2)
+
+
+def _bilinear(xs: np.ndarray, ys: np.ndarray, v: np.ndarray, x, y) -> np.ndarray:
+    """Bilinear interpolation of ``v`` ``(len(xs), len(ys))`` on uniform axes at points ``(x, y)``.
+
+    Beyond the axes it extrapolates linearly from the edge cells, as
+    ``scipy.interpolate.RegularGridInterpolator(..., fill_value=None)`` does
+    (``tests/test_losstable.py`` checks that they agree).
+    """
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    fx = (x - xs[0]) / (xs[1] - xs[0])
+    fy = (y - ys[0]) / (ys[1] - ys[0])
+    i = np.clip(np.floor(fx).astype(int), 0, len(xs) - 2)
+    j = np.clip(np.floor(fy).astype(int), 0, len(ys) - 2)
+    tx, ty = fx - i, fy - j
+    v00, v01, v10, v11 = v[i, j], v[i, j + 1], v[i + 1, j], v[i + 1, j + 1]
+    return (v00 * (1 - ty) + v01 * ty) * (1 - tx) + (v10 * (1 - ty) + v11 * ty) * tx

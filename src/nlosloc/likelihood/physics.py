@@ -65,6 +65,11 @@ class PhysicsConfig:
         An arrival this much stronger than the first (dB) is not the diffracted
         wave reflected off a wall (whose level is at most the first's, less the
         reflection and the longer path, plus a margin for overlapping arrivals).
+    specular2_min_db : float
+        An arrival weaker than the first by more than this (dB) is not a
+        second-order specular: that path is not diffracted, so it loses to the
+        first arrival at most its extra spreading and two reflections, against
+        the diffraction's 6 dB or more (a margin for overlapping arrivals).
     """
 
     sigma_time: float = 1.0e-4
@@ -76,6 +81,7 @@ class PhysicsConfig:
     wall_margin: float = 2.0
     range_scale: float = 6.0
     edge_wall_max_db: float = 6.0
+    specular2_min_db: float = -6.0
 
 
 @dataclass(frozen=True)
@@ -137,6 +143,24 @@ def knife_edge_table(step: float = 0.002, limit: float = 40.0):
     return nus, -20.0 * np.log10(np.maximum(amp, 1e-6))
 
 
+@lru_cache(maxsize=16)
+def _band_mean_knife_loss(ratios: tuple):
+    """The knife-edge loss averaged over frequencies ``f_0 * ratios``, against nu(f_0).
+
+    nu(f) = nu(f_0) sqrt(f / f_0), so the band's mean loss is a function of
+    nu(f_0) alone: tabulated on [-4, 4] every 0.002 (the table's step; rows of
+    increasing nu, which np.interp walks fastest), once per band shape.
+    Returns ``(nu_0 grid, mean loss dB)``.
+    """
+    nus, loss = knife_edge_table()
+    grid = np.linspace(-4.0, 4.0, 4001)
+    scale = np.sqrt(np.asarray(ratios, float))
+    mean = np.interp(scale[:, None] * grid[None, :], nus, loss).mean(axis=0)
+    for a in (grid, mean):
+        a.flags.writeable = False
+    return grid, mean
+
+
 def _knife_edge_db(px, py, X, Y, edge: EdgeGeometry, freqs, c: float, mask):
     """How much the edge weakens a reflection whose last leg passes near it, dB (>= 0).
 
@@ -166,13 +190,7 @@ def _knife_edge_db(px, py, X, Y, edge: EdgeGeometry, freqs, c: float, mask):
     db = np.where(sign > 0, 30.0, 0.0)
     near = nu_min < 4.0
     if near.any():
-        # nu(f) = nu(f_0) sqrt(f / f_0): the band's mean loss is a function of nu(f_0) alone,
-        # tabulated once on [-4, 4] every 0.002 (the table's step; rows of increasing nu,
-        # which np.interp walks fastest) and read for every leg
-        nus, loss = knife_edge_table()
-        grid = np.linspace(-4.0, 4.0, 4001)
-        scale = np.sqrt(np.asarray(freqs, float) / freqs[0])
-        mean = np.interp(scale[:, None] * grid[None, :], nus, loss).mean(axis=0)
+        grid, mean = _band_mean_knife_loss(tuple(float(f / freqs[0]) for f in freqs))
         db[near] = np.minimum(np.interp(sign[near] * nu_min[near], grid, mean), 30.0)
     out[mask] = db
     return out
@@ -209,11 +227,78 @@ def crosses_walls(px, py, qx, qy, walls, tol: float = 0.1) -> np.ndarray:
     return out
 
 
+def _mirror(p, w) -> np.ndarray:
+    """Point ``p`` (2,) mirrored in the line of wall ``w``."""
+    p = np.asarray(p, float)
+    return p - 2.0 * ((p - w.p0) @ w.normal) * w.normal
+
+
+def _crossing(w, E, cfg, px0, py0, qx, qy):
+    """Where segments p -> q cross the line of wall ``w``, and whether on the wall.
+
+    Walls are seen only in part: they may reach ``cfg.wall_margin`` beyond what
+    was seen, except at an end that is the diffraction edge ``E`` itself (there
+    the wall really ends).
+    """
+    n = w.normal
+    m0 = 0.0 if np.hypot(*(w.p0 - E)) < 0.1 else cfg.wall_margin
+    m1 = 0.0 if np.hypot(*(w.p1 - E)) < 0.1 else cfg.wall_margin
+    dx, dy = qx - px0, qy - py0
+    den = n[0] * dx + n[1] * dy
+    with np.errstate(divide="ignore", invalid="ignore"):
+        tau = (n @ w.p0 - (n[0] * px0 + n[1] * py0)) / den
+    hx, hy = px0 + tau * dx, py0 + tau * dy
+    u = (hx - w.p0[0]) * w.direction[0] + (hy - w.p0[1]) * w.direction[1]
+    ok = (tau > 0) & (tau < 1) & (u > -m0) & (u < w.length + m1)
+    return hx, hy, ok
+
+
+def _second_order_paths(w1, w2, A, E, X, Y, l_d, c, cfg, others, dts):
+    """The specular path x -> w1 -> w2 -> A, predicted for the cells it could explain.
+
+    Through the array mirrored in w2 and then in w1 (A''): L = |x - A''|
+    (Borish's image sources). Only the cells whose delay after the diffraction
+    lies within 6 sigma of one of the measured ``dts`` (s) are checked for
+    validity (both reflection points on their walls, no leg crossing one of
+    ``others``); the rest are invalid. Returns the entries of
+    :func:`_wall_paths`' form, or none when the walls cannot form such a path.
+    """
+    a1 = _mirror(A, w2)
+    a2 = _mirror(a1, w1)
+    # the array in front of w2, its image in front of w1
+    if (A - w2.p0) @ w2.normal <= 0 or (a1 - w1.p0) @ w1.normal <= 0:
+        return []
+    l_r = np.hypot(a2[0] - X, a2[1] - Y)
+    dt = (l_r - l_d) / c
+    near = np.zeros(X.shape, bool)
+    for d in dts:
+        near |= np.abs(dt - d) < 6.0 * cfg.sigma_time
+    v = np.flatnonzero(near)
+    if len(v) == 0:
+        return []
+    x, y = X[v], Y[v]
+    p1x, p1y, ok = _crossing(w1, E, cfg, x, y, a2[0], a2[1])
+    p2x, p2y, ok2 = _crossing(w2, E, cfg, p1x, p1y, a1[0], a1[1])
+    ok &= ok2
+    if others and ok.any():
+        ok &= ~(
+            crosses_walls(x, y, p1x, p1y, others)
+            | crosses_walls(p1x, p1y, p2x, p2y, others)
+            | crosses_walls(p2x, p2y, A[0], A[1], others)
+        )
+    valid = np.zeros(X.shape, bool)
+    valid[v[ok]] = True
+    az = np.zeros(X.shape)
+    az[v] = np.arctan2(p2y - A[1], p2x - A[0])
+    return [(dt, az, valid, ("specular", l_r, None, None), "specular-2")]
+
+
 def _wall_paths(w, A, E, X, Y, r_s, l_d, c, cfg, others=()):
     """The paths that reflect once off wall ``w``, predicted for every cell.
 
     Each entry is (delay after the diffraction, direction of arrival, valid,
-    (L_r, P_x, P_y) for the specular path else None, kind):
+    loss model, kind); the loss model is what the arrival's level over the
+    first one is predicted from (see :func:`_predicted_loss`), None for none:
 
     * specular x -> w -> A: through the array mirrored in the wall;
     * wall then edge, x -> w -> E -> A: through the cell mirrored in the wall,
@@ -227,29 +312,19 @@ def _wall_paths(w, A, E, X, Y, r_s, l_d, c, cfg, others=()):
 
     A path is valid where it meets the wall within its (extended) extent and
     none of its legs crosses one of the ``others`` walls (as perceived). The
-    specular entry carries ``(L_r, P_x, P_y)``, its reflection point, from which
-    the knife-edge term is computed later, on the cells that need it.
+    specular entry's model is ``("specular", L_r, P_x, P_y)``, with its
+    reflection point, from which the knife-edge term is computed later, on the
+    cells that need it; the wall-then-edge entry's is ``("wall-edge", x'_x,
+    x'_y)``, the cell's image, a source diffracted by the same edge.
     """
     n = w.normal
     out = []
-    # walls are seen only in part: they may reach beyond what was seen, except at an end
-    # that is the diffraction edge itself (there the wall really ends)
-    m0 = 0.0 if np.hypot(*(w.p0 - E)) < 0.1 else cfg.wall_margin
-    m1 = 0.0 if np.hypot(*(w.p1 - E)) < 0.1 else cfg.wall_margin
 
     def crossing(px0, py0, qx, qy):
-        """Where segments p -> q cross the wall's line, and whether on the wall."""
-        dx, dy = qx - px0, qy - py0
-        den = n[0] * dx + n[1] * dy
-        with np.errstate(divide="ignore", invalid="ignore"):
-            tau = (n @ w.p0 - (n[0] * px0 + n[1] * py0)) / den
-        hx, hy = px0 + tau * dx, py0 + tau * dy
-        u = (hx - w.p0[0]) * w.direction[0] + (hy - w.p0[1]) * w.direction[1]
-        ok = (tau > 0) & (tau < 1) & (u > -m0) & (u < w.length + m1)
-        return hx, hy, ok
+        return _crossing(w, E, cfg, px0, py0, qx, qy)
 
     # specular: x -> A' (A mirrored) crosses the wall at P
-    a_img = A - 2.0 * ((A - w.p0) @ n) * n
+    a_img = _mirror(A, w)
     px, py, valid = crossing(X, Y, a_img[0], a_img[1])
     if others and valid.any():
         v = np.flatnonzero(valid)
@@ -259,7 +334,7 @@ def _wall_paths(w, A, E, X, Y, r_s, l_d, c, cfg, others=()):
         valid[v[blocked]] = False
     l_r = np.hypot(a_img[0] - X, a_img[1] - Y)
     az = np.arctan2(py - A[1], px - A[0])
-    out.append(((l_r - l_d) / c, az, valid, (l_r, px, py), "specular"))
+    out.append(((l_r - l_d) / c, az, valid, ("specular", l_r, px, py), "specular"))
     # wall then edge: x' (x mirrored) -> E crosses the wall
     side = (X - w.p0[0]) * n[0] + (Y - w.p0[1]) * n[1]
     xi, yi = X - 2 * side * n[0], Y - 2 * side * n[1]
@@ -272,7 +347,15 @@ def _wall_paths(w, A, E, X, Y, r_s, l_d, c, cfg, others=()):
         )
         ok2[v[blocked]] = False
     l_rd = np.hypot(E[0] - xi, E[1] - yi)
-    out.append(((l_rd - r_s) / c, float(np.arctan2(*(E - A)[::-1])), ok2, None, "wall-edge"))
+    out.append(
+        (
+            (l_rd - r_s) / c,
+            float(np.arctan2(*(E - A)[::-1])),
+            ok2,
+            ("wall-edge", xi, yi),
+            "wall-edge",
+        )
+    )
     # edge then wall: E -> A' crosses the wall at Q
     qx, qy, ok3 = crossing(np.array(E[0]), np.array(E[1]), a_img[0], a_img[1])
     if ok3 and others:
@@ -282,6 +365,118 @@ def _wall_paths(w, A, E, X, Y, r_s, l_d, c, cfg, others=()):
         az3 = float(np.arctan2(qy - A[1], qx - A[0]))
         out.append((dt3, az3, np.ones(X.shape, bool), None, "edge-wall"))
     return out
+
+
+def wedge_hypotheses(edge: EdgeGeometry, origin) -> list[tuple[EdgeGeometry, float]]:
+    """What the edge may be, with prior weights, for the diffraction tables.
+
+    A corner the map shows (3 pi / 2) is taken as it is. A wall's end seen
+    from one side only may be a thin end (2 pi) or the corner of a thick wall
+    or of an L, whose other face the array cannot see: a right-angle corner
+    whose hidden face turns from the seen one toward the hidden side. Each is
+    given half the weight: the loss cue is marginalised over them.
+    """
+    if abs(edge.wedge_angle - 2 * np.pi) > 1e-6:
+        return [(edge, 1.0)]
+    f = edge.solid_direction / np.hypot(*edge.solid_direction)
+    A = np.asarray(origin, float)
+    b0 = np.arctan2(*(edge.point - A)[::-1])
+    best = None
+    for sgn in (1.0, -1.0):
+        h = np.array([-sgn * f[1], sgn * f[0]])  # f turned by +-90 degrees
+        psi_h = edge.side * ((np.arctan2(h[1], h[0]) - b0 + np.pi) % (2 * np.pi) - np.pi)
+        if best is None or psi_h > best[0]:
+            best = (psi_h, h)
+    u = f + best[1]
+    corner = EdgeGeometry(edge.point, edge.side, u / np.hypot(*u), 1.5 * np.pi)
+    return [(edge, 0.5), (corner, 0.5)]
+
+
+def _loss_paths(entries, best_e, near_e, X, Y, edge, b0, l_d, freqs, c):
+    """What each cell's level prediction rests on, whatever the edge turns out to be.
+
+    The path is the one that explains the strongest later arrival best
+    (``best_e``); where it predicts nothing (edge then wall, or wall then edge
+    from an image on the lit side, which the tables do not hold), the
+    first-order specular nearest in delay (``near_e``). Returns ``spec`` (dB,
+    NaN where the path is no specular): 20 log10(L_r / L_d) + K, with K the
+    knife-edge weakening of a first-order reflection whose last leg passes
+    near the edge; and ``img_x``, ``img_y`` (m, NaN elsewhere): the cell's
+    image, for a wall-then-edge path.
+    """
+    E = edge.point
+    use = best_e.copy()
+    img_x, img_y = np.full(X.shape, np.nan), np.full(X.shape, np.nan)
+    for e_i in np.unique(best_e[best_e >= 0]).tolist():
+        model, on = entries[e_i][3], best_e == e_i
+        if model is None:
+            use[on] = near_e[on]
+        elif model[0] == "wall-edge":
+            xi, yi = model[1][on], model[2][on]
+            wrapped = (np.arctan2(yi - E[1], xi - E[0]) - b0 + np.pi) % (2 * np.pi) - np.pi
+            lit = edge.side * wrapped <= 0
+            idx = np.flatnonzero(on)
+            use[idx[lit]] = near_e[idx[lit]]
+            img_x[idx[~lit]], img_y[idx[~lit]] = xi[~lit], yi[~lit]
+    spec = np.full(X.shape, np.nan)
+    for e_i in np.unique(use[use >= 0]).tolist():
+        model, on = entries[e_i][3], use == e_i
+        if model is None or model[0] != "specular":
+            continue
+        _, l_r, px, py = model
+        knife = 0.0
+        if px is not None:
+            knife = _knife_edge_db(px, py, X, Y, edge, freqs, c, on)[on]
+        spec[on] = 20 * np.log10(l_r[on] / l_d[on]) + knife
+    return spec, img_x, img_y
+
+
+def _predicted_loss(spec, img_x, img_y, psi, r_s, r_r, l_d, A, wedge, b0, band, c):
+    """The level of the strongest later arrival over the first's, dB (NaN: none), for one wedge.
+
+    The first arrival, diffracted, has level -20 log10 L_d - loss_BTM(x). The
+    later one (``spec``, ``img_x``, ``img_y`` from :func:`_loss_paths`):
+
+    * a specular of length L_r (walls taken lossless, as in the paper):
+      M_r - M_d = loss_BTM(x) - 20 log10(L_r / L_d) - K;
+    * wall then edge, diffracted by the same edge from the cell's image x':
+      M_r - M_d = loss_BTM(x) - loss_BTM(x') - 20 log10(L_d(x') / L_d(x)).
+
+    ``wedge`` is the edge as the BTM tables take it (its wedge angle and faces,
+    see :func:`wedge_hypotheses`).
+    """
+    pred = np.full(psi.shape, np.nan)
+    is_spec, is_img = np.isfinite(spec), np.isfinite(img_x)
+    if not (is_spec.any() or is_img.any()):
+        return pred
+    theta_r, psi_max = receiver_angle(A, wedge)
+    E = wedge.point
+    if is_spec.any():
+        pred[is_spec] = (
+            tabulated_loss(psi[is_spec], r_s[is_spec], r_r, wedge.wedge_angle, theta_r, band, c)
+            - spec[is_spec]
+        )
+    if is_img.any():
+        idx = np.flatnonzero(is_img)
+        xi, yi = img_x[idx], img_y[idx]
+        wrapped = (np.arctan2(yi - E[1], xi - E[0]) - b0 + np.pi) % (2 * np.pi) - np.pi
+        psi_i = wedge.side * wrapped
+        ok = psi_i < psi_max
+        idx, xi, yi, psi_i = idx[ok], xi[ok], yi[ok], psi_i[ok]
+        if len(idx):
+            r_i = np.hypot(xi - E[0], yi - E[1])
+            both = tabulated_loss(
+                np.concatenate([psi[idx], psi_i]),
+                np.concatenate([r_s[idx], r_i]),
+                r_r,
+                wedge.wedge_angle,
+                theta_r,
+                band,
+                c,
+            )
+            loss_x, loss_i = both[: len(idx)], both[len(idx) :]
+            pred[idx] = loss_x - loss_i - 20 * np.log10((r_i + r_r) / l_d[idx])
+    return pred
 
 
 def log_physics(
@@ -353,81 +548,86 @@ def log_physics(
 
     freqs = np.linspace(band[0], band[1], 8)
     others = [[o for o in walls if o is not w] for w in walls]
-    paths = [
-        _wall_paths(w, A, E, X, Y, r_s, l_d, c, cfg, o) for w, o in zip(walls, others, strict=True)
+    entries = [
+        e
+        for w, o in zip(walls, others, strict=True)
+        for e in _wall_paths(w, A, E, X, Y, r_s, l_d, c, cfg, o)
     ]
+    # second-order speculars x -> w1 -> w2 -> A (in a corridor often the strongest later
+    # arrival: it is not diffracted), checked only where they could explain an arrival
+    dts = [arrival[0] - first_onset for arrival in later]
+    for w1 in walls:
+        for w2 in walls:
+            if w1 is not w2:
+                rest = [o for o in walls if o is not w1 and o is not w2]
+                entries += _second_order_paths(w1, w2, A, E, X, Y, l_d, c, cfg, rest, dts)
+    # the measured loss compares the first arrival with the strongest later one: its level
+    # is predicted from the path that explains that arrival best (any arrival, when the
+    # levels are not given)
+    levels = [arrival[2] if len(arrival) > 2 else None for arrival in later]
+    known = bool(later) and all(v is not None for v in levels)
+    for_loss = {int(np.argmax(levels))} if known else set(range(len(later)))
     # each later arrival is assigned to the predicted path that explains it best (by
     # geometric consistency: time difference and direction), at the cost
     # ``unexplained`` when none does; the arrivals' factors multiply (the strongest later
     # arrival need not be the specular one)
     refl = np.ones(X.shape)
-    best_spec = np.zeros(X.shape)
-    best_lr = np.full(X.shape, np.nan)
-    best_wall = np.full(X.shape, -1)
+    best_s = np.zeros(X.shape)
+    best_e = np.full(X.shape, -1)
     near_z = np.full(X.shape, np.inf)
-    near_lr = np.full(X.shape, np.nan)
-    near_wall = np.full(X.shape, -1)
-    for arrival in later:
-        onset, az_meas = arrival[0], arrival[1]
-        level = arrival[2] if len(arrival) > 2 else None
-        dt = onset - first_onset
+    near_e = np.full(X.shape, -1)
+    for j, arrival in enumerate(later):
+        az_meas, level = arrival[1], levels[j]
+        dt = arrival[0] - first_onset
         match = np.full(X.shape, cfg.unexplained)
-        for w_i, wp in enumerate(paths):
-            for dt_pred, az_pred, valid, spec, kind in wp:
-                if kind == "edge-wall" and level is not None and level > cfg.edge_wall_max_db:
-                    # the diffracted wave reflected once is no stronger than the first
-                    # arrival: a much stronger arrival is not this path
-                    continue
-                z_t = (dt - np.broadcast_to(dt_pred, X.shape)) / cfg.sigma_time
-                if spec is not None:
-                    # the specular nearest in delay, for cells no path explains well
-                    nearer = valid & (np.abs(z_t) < near_z)
-                    near_z[nearer] = np.abs(z_t[nearer])
-                    near_lr[nearer] = spec[0][nearer]
-                    near_wall[nearer] = w_i
-                # only cells within 6 sigma of the path's delay can match (1-D)
-                i = np.flatnonzero(valid & (np.abs(z_t) < 6.0))
-                if len(i) == 0:
-                    continue
-                # direction errors have a heavy tail (arrivals overlapping in time bias the
-                # direction map): a robust mixture keeps the time match's support
-                a_p = np.broadcast_to(az_pred, X.shape)[i]
-                d_az = np.angle(np.exp(1j * (a_p - az_meas))) / cfg.sigma_azimuth
-                s = np.exp(-0.5 * z_t[i] ** 2) * (
-                    cfg.azimuth_outlier + (1 - cfg.azimuth_outlier) * np.exp(-0.5 * d_az**2)
-                )
-                match[i] = np.maximum(match[i], s)
-                better = s > best_spec[i]
-                best_spec[i] = np.maximum(best_spec[i], s)
-                if spec is not None:
-                    # the specular path gives the loss its spreading (and knife-edge) terms
-                    j = i[better]
-                    best_lr[j] = spec[0][j]
-                    best_wall[j] = w_i
+        for e_i, (dt_pred, az_pred, valid, _, kind) in enumerate(entries):
+            if kind == "edge-wall" and level is not None and level > cfg.edge_wall_max_db:
+                # the diffracted wave reflected once is no stronger than the first
+                # arrival: a much stronger arrival is not this path
+                continue
+            if kind == "specular-2" and level is not None and level < cfg.specular2_min_db:
+                # nor is a much weaker one an undiffracted path
+                continue
+            z_t = (dt - np.broadcast_to(dt_pred, X.shape)) / cfg.sigma_time
+            if j in for_loss and kind == "specular":
+                # the first-order specular nearest in delay, for cells no path explains well
+                nearer = valid & (np.abs(z_t) < near_z)
+                near_z[nearer] = np.abs(z_t[nearer])
+                near_e[nearer] = e_i
+            # only cells within 6 sigma of the path's delay can match (1-D)
+            i = np.flatnonzero(valid & (np.abs(z_t) < 6.0))
+            if len(i) == 0:
+                continue
+            # direction errors have a heavy tail (arrivals overlapping in time bias the
+            # direction map): a robust mixture keeps the time match's support
+            a_p = np.broadcast_to(az_pred, X.shape)[i]
+            d_az = np.angle(np.exp(1j * (a_p - az_meas))) / cfg.sigma_azimuth
+            s = np.exp(-0.5 * z_t[i] ** 2) * (
+                cfg.azimuth_outlier + (1 - cfg.azimuth_outlier) * np.exp(-0.5 * d_az**2)
+            )
+            match[i] = np.maximum(match[i], s)
+            if j in for_loss:
+                better = s > best_s[i]
+                best_s[i] = np.maximum(best_s[i], s)
+                best_e[i[better]] = e_i
         refl *= match
 
     like = np.where(hidden, refl * np.exp(-0.5 * (r_s / cfg.range_scale) ** 2), 0.0)
-    # where no specular explains an arrival, the loss is predicted for the one nearest in
-    # delay (the measured loss is still that of a reflection)
-    fallback = np.isnan(best_lr) & np.isfinite(near_lr)
-    best_lr[fallback] = near_lr[fallback]
-    best_wall[fallback] = near_wall[fallback]
+    # where no path explains the arrival, the loss is predicted for the first-order specular
+    # nearest in delay
+    fallback = (best_e < 0) & (near_e >= 0)
+    best_e[fallback] = near_e[fallback]
     if loss_db is not None:
-        have = np.isfinite(best_lr) & hidden
-        pred = np.full(X.shape, np.nan)
-        best_knife = np.zeros(X.shape)
-        for w_i, wp in enumerate(paths):
-            on = have & (best_wall == w_i)
-            if on.any():
-                _, px, py = wp[0][3]
-                best_knife += _knife_edge_db(px, py, X, Y, edge, freqs, c, on)
-        if have.any():
-            pred[have] = (
-                tabulated_loss(psi[have], r_s[have], r_r, edge.wedge_angle, theta_r, band, c)
-                - 20 * np.log10(best_lr[have] / l_d[have])
-                - best_knife[have]
+        # marginalised over what the edge may be (a thin end or a corner); under a corner
+        # hypothesis the cells past its hidden face cannot hold the target
+        spec, img_x, img_y = _loss_paths(entries, best_e, near_e, X, Y, edge, b0, l_d, freqs, c)
+        loss_term = np.zeros(X.shape)
+        for wedge, weight in wedge_hypotheses(edge, A):
+            pred = _predicted_loss(spec, img_x, img_y, psi, r_s, r_r, l_d, A, wedge, b0, band, c)
+            g = np.where(
+                np.isfinite(pred), np.exp(-0.5 * ((loss_db - pred) / cfg.sigma_loss) ** 2), 1.0
             )
-        loss_term = np.where(have, np.exp(-0.5 * ((loss_db - pred) / cfg.sigma_loss) ** 2), 1.0)
+            loss_term += weight * np.where(psi < receiver_angle(A, wedge)[1], g, 0.0)
         like = like * loss_term
     # relative to the best-supported cell (what factors all cells share cancels)
     if like.size and like.max() > 0:
