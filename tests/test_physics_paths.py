@@ -174,3 +174,104 @@ def test_knife_edge_loss_of_a_leg_is_the_band_mean_of_the_fresnel_integrals():
     far = ~near
     assert np.allclose(got[far], np.where(blocked[far], 30.0, 0.0))
     assert np.max(np.abs(got[far & ~blocked] - exact[far & ~blocked])) < 0.5
+
+
+# the array further along the corridor, from where T's path off the far wall and then the
+# floor clears the inner wall's corner: by hand, A1 = A2 mirrored in y = 0 = (4, -1) and
+# A'' = A1 mirrored in x = 8 = (12, -1); T -> A'' meets x = 8 at (8, 3.8), and (8, 3.8) -> A1
+# meets y = 0 at (4.8333, 0) (crossing y = 2 at x = 6.5, clear of the corner at x = 6)
+A2 = np.array([4.0, 1.0])
+L2 = float(np.hypot(12.0 - 7.0, -1.0 - 5.0))
+LD2 = float(np.hypot(*(T - E)) + np.hypot(*(E - A2)))
+T2 = (L2 - LD2) / C
+AZ2 = float(np.arctan2(0.0 - 1.0, 4.0 + 5.0 / 6.0 - 4.0))
+
+
+def test_second_order_specular_is_the_image_of_an_image():
+    from nlosloc.likelihood.physics import PhysicsConfig, _second_order_paths
+
+    cfg = PhysicsConfig()
+    X, Y = np.array([7.0, 7.0]), np.array([5.0, 6.5])
+    l_d = np.hypot(X - E[0], Y - E[1]) + np.hypot(*(E - A2))
+    ((dt, az, valid, model, kind),) = _second_order_paths(
+        FAR, FLOOR, A2, E, X, Y, l_d, C, cfg, [INNER], [T2]
+    )
+    assert kind == "specular-2"
+    assert dt[0] == pytest.approx(T2, abs=1e-12)
+    assert az[0] == pytest.approx(AZ2, abs=1e-9)
+    assert model[1][0] == pytest.approx(L2, abs=1e-12)
+    # (7, 6.5) is more than 6 sigma off the measured delay: not checked, not valid
+    assert valid.tolist() == [True, False]
+    # from A = (2, 1) the leg (8, y) -> floor crosses the inner wall: blocked
+    l_d1 = np.hypot(X - E[0], Y - E[1]) + np.hypot(*(E - A))
+    t1 = (np.hypot(*(T - np.array([14.0, -1.0]))) - l_d1[0]) / C  # A'' = (14, -1)
+    ((_, _, valid1, _, _),) = _second_order_paths(
+        FAR, FLOOR, A, E, X, Y, l_d1, C, cfg, [INNER], [t1]
+    )
+    assert not valid1[0]
+    # the other order (floor first) has the same image, but T -> A'' meets y = 0 at x = 11.2,
+    # beyond the floor wall (seen to x = 8, allowed 2 m more): no path
+    X3, Y3 = np.array([7.0]), np.array([5.0])
+    out = _second_order_paths(FLOOR, FAR, A2, E, X3, Y3, l_d[:1], C, cfg, [INNER], [T2])
+    assert not out or not out[0][2][0]
+
+
+def test_a_strong_second_order_arrival_fixes_the_target_a_weak_one_does_not():
+    walls = [INNER, FLOOR, FAR]
+    ll = log_physics(XS, YS, A2, EDGE, walls, 0.0, [(T2, AZ2, 10.0)], None, (500, 4000), C)
+    iy, ix = np.unravel_index(np.argmax(ll), ll.shape)
+    assert _at(ll, *T) > ll.max() - 0.5
+    # the time difference and the direction together leave a short arc about the target
+    X, Y = np.meshgrid(XS, YS)
+    good = ll >= ll.max() - 0.5
+    assert np.max(np.hypot(X[good] - T[0], Y[good] - T[1])) < 0.6
+    # 12 dB weaker than the first arrival it cannot be that undiffracted path: unexplained
+    weak = log_physics(XS, YS, A2, EDGE, walls, 0.0, [(T2, AZ2, -12.0)], None, (500, 4000), C)
+    assert _at(weak, *T) < weak.max() - 3.0
+
+
+def test_a_wall_end_seen_from_one_side_is_a_thin_end_or_a_corner():
+    from nlosloc.likelihood.physics import wedge_hypotheses
+
+    (thin, w1), (corner, w2) = wedge_hypotheses(EDGE, A)
+    assert (w1, w2) == (0.5, 0.5)
+    assert thin is EDGE
+    assert corner.wedge_angle == pytest.approx(1.5 * np.pi)
+    # the hidden face turns from the seen one (along -x) toward the hidden side (+y): the
+    # solid's bisector is (-1, 1) / sqrt 2
+    assert corner.solid_direction == pytest.approx(np.array([-1.0, 1.0]) / np.sqrt(2))
+    assert wedge_hypotheses(corner, A) == [(corner, 1.0)]
+
+
+@pytest.mark.parametrize("wedge_angle", [2 * np.pi, 1.5 * np.pi])
+def test_wall_then_edge_level_is_btm_of_the_image_over_btm_of_the_cell(wedge_angle):
+    """M_r - M_d of the path T -> far wall -> E -> A, against BTM evaluated directly."""
+    from nlosloc.likelihood.losstable import table_axes
+    from nlosloc.likelihood.physics import _predicted_loss, receiver_angle, wedge_hypotheses
+    from nlosloc.propagation.btm import WedgeGeometry, btm_transfer_function
+
+    wedge = [w for w, _ in wedge_hypotheses(EDGE, A2) if w.wedge_angle == wedge_angle][0]
+    img = np.array([9.0, 5.0])  # T mirrored in x = 8
+    band = (500.0, 4000.0)
+    b0 = float(np.arctan2(*(E - A2)[::-1]))
+    psi = np.array([np.arctan2(*(T - E)[::-1]) - b0])
+    r_s = np.array([np.hypot(*(T - E))])
+    r_r = float(np.hypot(*(E - A2)))
+    nan = np.array([np.nan])
+    got = _predicted_loss(nan, img[:1], img[1:], psi, r_s, r_r, r_s + r_r, A2, wedge, b0, band, C)[
+        0
+    ]
+
+    # the same from BTM: angles about the edge from the face below it (y = 2, x < 6), counter-
+    # clockwise through the open region
+    def theta(p):
+        return (np.arctan2(*(p - E)[::-1]) - np.pi) % (2 * np.pi)
+
+    freqs = table_axes(wedge_angle, receiver_angle(A2, wedge)[0])[2]
+    freqs = freqs[(freqs >= band[0]) & (freqs <= band[1])]
+    level = {}
+    for name, p in (("cell", T), ("image", img)):
+        g = WedgeGeometry(np.hypot(*(p - E)), theta(p), r_r, theta(A2), 0.0, wedge_angle)
+        h = btm_transfer_function(g, freqs, C, duration=0.01, step=5e-6)
+        level[name] = np.mean(20 * np.log10(np.abs(h)))
+    assert got == pytest.approx(level["image"] - level["cell"], abs=0.2)
