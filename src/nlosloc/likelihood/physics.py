@@ -10,15 +10,26 @@ came by) and each perceived wall w (A'_w the array mirrored in it):
 * the diffraction path is L_d(x) = |x - E| + |E - A|;
 * a reflection off w is L_r(x) = |x - A'_w|, arriving from the point P_w(x)
   where x -> A'_w crosses w, i.e. from the direction of P_w(x) seen from A;
-* each later arrival j is scored against each wall's predicted path on the
+* the other predicted paths: off a wall and then through the edge (from the
+  cell's image x'_w, arriving from the edge's direction), through the edge
+  and then off a wall (the same from every cell), and second-order speculars
+  x -> w1 -> w2 -> A (through A mirrored twice; in a corridor often the
+  strongest later arrival, being undiffracted);
+* each later arrival j is scored against every predicted path on the
   time difference t_j - t_1 = (L_r - L_d) / c (no emission time needed) and
   on its direction; the best assignment counts, with a floor for arrivals no
   path explains (the strongest later arrival is not always the specular);
-* the measured diffraction loss (eq. 5, band average) is compared with what
-  BTM predicts for the cell: M_r - M_d = loss_BTM(psi, L) - 20 log10(L_r / L_d)
-  - K(x), with loss_BTM = -20 log10(|H_BTM| (r_S + r_R)) averaged over the band
-  and K the knife-edge weakening of the reflection when its last leg passes
-  near the same edge (the reflection otherwise taken lossless, as in the paper).
+* the measured diffraction loss (eq. 5, band average: the strongest later
+  arrival over the first) is compared with what BTM predicts for the cell, by
+  the path that explains that arrival: for a specular,
+  M_r - M_d = loss_BTM(psi, L) - 20 log10(L_r / L_d) - K(x), with
+  loss_BTM = -20 log10(|H_BTM| (r_S + r_R)) averaged over the band and K the
+  knife-edge weakening of a reflection whose last leg passes near the same
+  edge (walls otherwise taken lossless, as in the paper); for a wall then the
+  edge, loss_BTM(x) - loss_BTM(x'_w) - 20 log10(L_d(x'_w) / L_d(x));
+* a wall's end seen from one side only may be a thin end or a thick wall's
+  (or an L's) right-angle corner whose other face is out of sight: the loss
+  cue is marginalised over the two (:func:`wedge_hypotheses`).
 
 Deep in the shadow the time difference barely changes along the reflection
 ray; the loss cue and a second viewpoint (the robot moving) carry the range.
