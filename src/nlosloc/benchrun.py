@@ -63,7 +63,7 @@ def bench_suites(suites, quick: bool = False, jobs: int = 1, dask=None, progress
     return {"results": results, "summary": summarize(results)}
 
 
-def _session_stage_ms(session, cfg, repeat: int = 2) -> dict:
+def _session_stage_ms(session, cfg, repeat: int = 5) -> dict:
     """Per-event and per-frame milliseconds of each stage (best of ``repeat``), and peak MiB."""
     from nlosloc.localize import localize
     from nlosloc.timing import StageTimer
