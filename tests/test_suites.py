@@ -13,7 +13,9 @@ from nlosloc.suites import Case, case_scene, event_truths, run_case, suite_cases
 
 
 def test_suites_have_their_cases():
-    assert suite_names() == ("chamber", "corridor", "noisy", "los", "rooms")
+    assert suite_names() == ("chamber", "corridor", "corridor-target", "noisy", "los", "rooms")
+    assert [c.seed for c in suite_cases("corridor-target")] == list(range(10))
+    assert all(c.target is None for c in suite_cases("corridor-target"))
     assert len(suite_cases("chamber")) == 27
     assert len(suite_cases("rooms")) >= 50
     assert len({c.target for c in suite_cases("corridor")}) >= 4

@@ -66,7 +66,7 @@ class Case:
 
 def suite_names() -> tuple[str, ...]:
     """The suites, in the order they are run."""
-    return ("chamber", "corridor", "noisy", "los", "rooms")
+    return ("chamber", "corridor", "corridor-target", "noisy", "los", "rooms")
 
 
 def suite_cases(name: str, quick: bool = False) -> list[Case]:
@@ -74,6 +74,9 @@ def suite_cases(name: str, quick: bool = False) -> list[Case]:
     seeds = (0,) if quick else (0, 1, 2)
     if name == "chamber":
         return [Case("chamber", f"chamber:{k}", s) for k in range(1, 10) for s in seeds]
+    if name == "corridor-target":
+        # the scene as it is, its own target at (7, 5): issue 4's corridor figure, over seeds
+        return [Case("corridor-target", "corridor", s) for s in range(2 if quick else 10)]
     if name == "noisy":
         return [
             Case("noisy", f"chamber:{k}", s, noise_db=10.0) for k in range(1, 10) for s in seeds[:2]
