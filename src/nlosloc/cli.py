@@ -142,7 +142,7 @@ def _parser() -> argparse.ArgumentParser:
     )
     b.add_argument(
         "--suites",
-        default="chamber,corridor,noisy,los,rooms",
+        default=None,
         help="comma-separated suites for the suites part (default: all)",
     )
     b.add_argument("--quick", action="store_true", help="a small subset of every suite")
@@ -472,7 +472,8 @@ def _cmd_bench(args) -> int:
     parts = [p.strip() for p in args.only.split(",") if p.strip()]
     if not parts or set(parts) - set(parts_all):
         raise NlosError(f"--only: expected some of {', '.join(parts_all)}, got {args.only!r}")
-    suites = [x.strip() for x in args.suites.split(",") if x.strip()]
+    requested = ",".join(suite_names()) if args.suites is None else args.suites
+    suites = [x.strip() for x in requested.split(",") if x.strip()]
     if not suites or set(suites) - set(suite_names()):
         raise NlosError(
             f"--suites: expected some of {', '.join(suite_names())}, got {args.suites!r}"
