@@ -225,6 +225,11 @@ def test_a_strong_second_order_arrival_fixes_the_target_a_weak_one_does_not():
     X, Y = np.meshgrid(XS, YS)
     good = ll >= ll.max() - 0.5
     assert np.max(np.hypot(X[good] - T[0], Y[good] - T[1])) < 0.6
+    # nor from a direction that misses its last wall (the floor): unexplained
+    from nlosloc.likelihood.physics import PhysicsConfig, _from_wall
+
+    assert _from_wall(A2, FLOOR, E, PhysicsConfig(), AZ2)
+    assert not _from_wall(A2, FLOOR, E, PhysicsConfig(), AZ2 + np.pi / 2)
     # 12 dB weaker than the first arrival it cannot be that undiffracted path: unexplained
     weak = log_physics(XS, YS, A2, EDGE, walls, 0.0, [(T2, AZ2, -12.0)], None, (500, 4000), C)
     assert _at(weak, *T) < weak.max() - 3.0

@@ -264,6 +264,20 @@ def _crossing(w, E, cfg, px0, py0, qx, qy):
     return hx, hy, ok
 
 
+def _from_wall(A, w, E, cfg, azimuth: float) -> bool:
+    """Whether a direction from ``A`` (rad) meets wall ``w`` (with its margins), within 3 sigma."""
+    m0 = 0.0 if np.hypot(*(w.p0 - E)) < 0.1 else cfg.wall_margin
+    m1 = 0.0 if np.hypot(*(w.p1 - E)) < 0.1 else cfg.wall_margin
+    q0, q1 = w.p0 - m0 * w.direction, w.p1 + m1 * w.direction
+    a0, a1 = np.arctan2(*(q0 - A)[::-1]), np.arctan2(*(q1 - A)[::-1])
+    # the arc from a0 to a1 that the wall spans (under pi: A sees the wall from one side)
+    span = (a1 - a0 + np.pi) % (2 * np.pi) - np.pi
+    off = (azimuth - a0 + np.pi) % (2 * np.pi) - np.pi
+    tol = 3.0 * cfg.sigma_azimuth
+    lo, hi = (0.0, span) if span >= 0 else (span, 0.0)
+    return bool(lo - tol <= off <= hi + tol)
+
+
 def _second_order_paths(w1, w2, A, E, X, Y, l_d, c, cfg, others, dts):
     """The specular path x -> w1 -> w2 -> A, predicted for the cells it could explain.
 
@@ -566,9 +580,15 @@ def log_physics(
     ]
     # second-order speculars x -> w1 -> w2 -> A (in a corridor often the strongest later
     # arrival: it is not diffracted), checked only where they could explain an arrival
-    dts = [arrival[0] - first_onset for arrival in later]
-    for w1 in walls:
-        for w2 in walls:
+    strong = [
+        arrival
+        for arrival in later
+        if len(arrival) < 3 or arrival[2] is None or arrival[2] >= cfg.specular2_min_db
+    ]
+    for w2 in walls if strong else ():
+        # such a path arrives from its last wall: only arrivals from that wall's direction
+        dts = [a[0] - first_onset for a in strong if _from_wall(A, w2, E, cfg, a[1])]
+        for w1 in walls if dts else ():
             if w1 is not w2:
                 rest = [o for o in walls if o is not w1 and o is not w2]
                 entries += _second_order_paths(w1, w2, A, E, X, Y, l_d, c, cfg, rest, dts)
