@@ -83,13 +83,23 @@ def _session_stage_ms(session, cfg, repeat: int = 5) -> dict:
     localize(session, cfg)
     peak = tracemalloc.get_traced_memory()[1] / 2**20
     tracemalloc.stop()
+    audio_s = session.audio.shape[0] / session.sample_rate
     return {
         "grid": list(res.grid.shape),
         "cells": int(np.prod(res.grid.shape)),
         "events": len(res.events),
         "frames": frames,
+        "audio_s": float(audio_s),
         "per_event_ms": per_event,
         "per_event_total_ms": float(sum(per_event.values())),
+        # the detector runs over the whole stream: its cost is per second of audio, and the
+        # rest is the work each sound event adds
+        "detector_ms_per_audio_s": float(
+            1e3 * timer.seconds.get("event detection", 0.0) / max(audio_s, 1e-9)
+        ),
+        "per_event_after_detection_ms": float(
+            sum(v for k, v in per_event.items() if k != "event detection")
+        ),
         "per_frame_ms": per_frame,
         "per_frame_total_ms": float(sum(per_frame.values())),
         "peak_mib": float(peak),
@@ -188,6 +198,8 @@ def tables(part: str, res) -> list:
             "cells",
             *event_stages(),
             "all (ms/event)",
+            "all but detection (ms/event)",
+            "detector (ms per s of audio)",
             "camera + map (ms/frame)",
             "peak (MiB)",
         )
@@ -199,6 +211,8 @@ def tables(part: str, res) -> list:
                 str(r["cells"]),
                 *(f"{pe.get(k, 0.0):.1f}" for k in event_stages()),
                 f"{r['per_event_total_ms']:.1f}",
+                f"{r['per_event_after_detection_ms']:.1f}",
+                f"{r['detector_ms_per_audio_s']:.1f}",
                 f"{r['per_frame_total_ms']:.2f}",
                 f"{r['peak_mib']:.0f}",
             )
