@@ -120,3 +120,19 @@ def test_event_outside_the_pose_span_is_a_clear_error(tmp_path, capsys):
     assert len(err) == 1
     assert "poses.csv" in err[0]
     assert "outside the pose span" in err[0]
+
+
+def test_each_event_knows_only_the_map_seen_so_far():
+    """The moving robot's map grows: an event holds what the scans up to it hold occupied."""
+    from nlosloc.perception import OccupancyGrid
+
+    session = simulate(load_scene("corridor")).session
+    occupancy = OccupancyGrid(resolution=0.05)
+    obs = observe_session(session, occupancy=occupancy)
+    counts = [len(o.occupied) for o in obs]
+    full = len(occupancy.occupied_points(0.7))
+    assert counts[0] > 0
+    assert counts[0] < counts[-1] <= full
+    # the far end of the x arm, walked toward later, is not yet occupied at the first event
+    far = lambda pts: int(np.sum(pts[:, 0] > 7.5))  # noqa: E731
+    assert far(obs[0].occupied) < far(occupancy.occupied_points(0.7))

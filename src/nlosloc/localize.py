@@ -234,8 +234,13 @@ def free_space(occupancy: OccupancyGrid, grid: Grid) -> np.ndarray:
     grid : Grid
         The belief's grid.
     """
+    return free_of(occupancy.occupied_points(0.7), grid)
+
+
+def free_of(occupied: np.ndarray, grid: Grid) -> np.ndarray:
+    """Cells of ``grid`` holding none of the points ``occupied`` (K, 2), m: ``(ny, nx)`` bool."""
     mask = np.ones(grid.shape, dtype=bool)
-    occupied = occupancy.occupied_points(0.7)
+    occupied = np.asarray(occupied, dtype=float).reshape(-1, 2)
     if len(occupied):
         inside = grid.contains(occupied)
         iy, ix = grid.index_of(occupied[inside])
@@ -344,7 +349,8 @@ def localize(
         from nlosloc.likelihood.calibration import default_calibration
 
         calibration = default_calibration()
-    # one map of the scans, built while observing the events and reused for free space
+    # one map of the scans, built while observing the events; each event keeps what it held
+    # occupied then (the free space the filter uses from that event on)
     if observed is None:
         occupancy = OccupancyGrid(resolution=cfg.observe.resolution)
         observations = observe_session(session, cfg.observe, occupancy=occupancy, timer=timer)
@@ -358,18 +364,24 @@ def localize(
         # the grid covers what was seen so far plus the margin, and grows with the map
         growing = _GrowingGrid(session, cfg)
         grid = growing.at(items[0][0] if items else session.poses[0, 0])
-        filt = GridFilter(grid, speed=cfg.speed, free=free_space(occupancy, grid))
+        # the free space is the map as the robot knows it: what the scans up to the latest
+        # sound event hold occupied (nothing before the first)
+        known = np.zeros((0, 2))
+        filt = GridFilter(grid, speed=cfg.speed, free=free_of(known, grid))
     p_detect = session.p_detect if session.p_detect is not None else cfg.p_detect
     results = []
     for done, (t, kind, item) in enumerate(items, start=1):
         with stage(timer, "mapping"):
             g = growing.at(t)
             if g.extent != grid.extent:
-                filt.regrid(g, free=free_space(occupancy, g), new_cells="typical")
+                filt.regrid(g, free=free_of(known, g), new_cells="typical")
                 grid = g
+            new_map = kind == 1 and not np.array_equal(item.occupied, known)
+            if new_map:
+                known = item.occupied
         # eq. 1: the belief moves on to the observation's time
         with stage(timer, "filter" if kind == 1 else "camera predict"):
-            filt.predict(t)
+            filt.predict(t, free=free_of(known, grid) if new_map else None)
         if kind == 0:
             # eq. 4: detection / no-detection
             with stage(timer, "camera likelihood"):

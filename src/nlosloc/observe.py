@@ -105,6 +105,9 @@ class EventObservation:
         correction lies between 0 and this.
     detections : (D, 2) array
         Camera detections near the event, map frame.
+    occupied : (K, 2) array
+        Centres of the cells the map holds occupied when the event is heard (from
+        the scans up to it: what the robot knows then), map frame, metres.
     """
 
     analysis: EventAnalysis
@@ -120,6 +123,7 @@ class EventObservation:
     loss_db: float | None
     spreading_max_db: float | None
     detections: np.ndarray
+    occupied: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
 
     @property
     def t(self) -> float:
@@ -177,7 +181,10 @@ def observe_session(
             ):
                 perceived = perceive(grid, range_noise=cfg.range_noise)
                 perceived_at = session.pose_at(latest.t)
-            out.append(_observe_event(session, an, perceived, latest, scans, cfg))
+            ob = _observe_event(session, an, perceived, latest, scans, cfg)
+        with stage(timer, "mapping"):
+            ob.occupied = grid.occupied_points(0.7)
+        out.append(ob)
         if progress:
             progress(k + 1, len(analyses))
     if occupancy is not None:
