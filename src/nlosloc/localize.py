@@ -248,13 +248,36 @@ def free_of(occupied: np.ndarray, grid: Grid) -> np.ndarray:
     return mask
 
 
+def _corner_weight(w: float, each: dict, prior: np.ndarray, cfg: LocalizeConfig) -> float:
+    """The corner hypothesis' weight after an event: Bayes' rule on each one's evidence.
+
+    The evidence of a hypothesis is the prior belief's mean of its likelihood
+    (with the floor); the weight is kept within [0.05, 0.95], so that an early
+    event cannot settle what the edge is for good.
+    """
+    floor = cfg.physics.floor
+    ev = {k: float((prior * (floor + (1.0 - floor) * v)).sum()) for k, v in each.items()}
+    thin, corner = ev[round(2 * np.pi, 6)], ev[round(1.5 * np.pi, 6)]
+    den = w * corner + (1.0 - w) * thin
+    return float(np.clip(w * corner / den, 0.05, 0.95)) if den > 0 else w
+
+
 def auditory_log_likelihood(
-    obs: EventObservation, grid: Grid, calibration, c: float, cfg: LocalizeConfig
+    obs: EventObservation,
+    grid: Grid,
+    calibration,
+    c: float,
+    cfg: LocalizeConfig,
+    corner_weight: float = 0.5,
+    parts: list | None = None,
 ) -> np.ndarray | None:
     """The event's auditory log-likelihood over the grid (eq. 9 or the physics model).
 
     Returns None when the event gives nothing to locate with (no arrival; an
-    NLOS event whose edge was not perceived).
+    NLOS event whose edge was not perceived). For the physics model,
+    ``corner_weight`` is the weight of the corner hypothesis of an edge seen
+    from one side, and the likelihood under each hypothesis alone is appended
+    to ``parts`` (a dict, see :func:`nlosloc.likelihood.physics.log_physics`).
     """
     an = obs.analysis
     if an.first is None:
@@ -273,7 +296,7 @@ def auditory_log_likelihood(
             (a.onset, a.azimuth_map, 20 * np.log10(max(a.peak, 1e-30) / first))
             for a in an.arrivals[1:]
         ]
-        return log_physics(
+        loglik, each = log_physics(
             xs,
             ys,
             obs.origin,
@@ -285,7 +308,12 @@ def auditory_log_likelihood(
             an.band,
             c,
             cfg.physics,
+            corner_weight=corner_weight,
+            parts=True,
         )
+        if parts is not None:
+            parts.append(each)
+        return loglik
     # the published method: eq. 9 = diffraction (eqs. 5-6) x reflection (eqs. 7-8)
     total = np.zeros(grid.shape)
     if obs.loss_db is not None:
@@ -369,6 +397,8 @@ def localize(
         known = np.zeros((0, 2))
         filt = GridFilter(grid, speed=cfg.speed, free=free_of(known, grid))
     p_detect = session.p_detect if session.p_detect is not None else cfg.p_detect
+    # per edge (on a 25 cm lattice): the weight of its being a corner rather than a thin end
+    corner = {}
     results = []
     for done, (t, kind, item) in enumerate(items, start=1):
         with stage(timer, "mapping"):
@@ -401,11 +431,24 @@ def localize(
         prior = filt.belief.copy() if keep_beliefs else None
         # eq. 9 (or the physics model): the event's auditory likelihood
         with stage(timer, "auditory likelihood"):
+            edge = edge_geometry(item) if cfg.method == "physics" else None
+            key = None if edge is None else tuple(np.round(edge.point / 0.25).astype(int))
+            each = []
             loglik = (
                 None
                 if cfg.method == "visual-only"
-                else auditory_log_likelihood(item, grid, calibration, session.speed_of_sound, cfg)
+                else auditory_log_likelihood(
+                    item,
+                    grid,
+                    calibration,
+                    session.speed_of_sound,
+                    cfg,
+                    corner_weight=corner.get(key, 0.5),
+                    parts=each,
+                )
             )
+            if each and len(each[0]) == 2:
+                corner[key] = _corner_weight(corner.get(key, 0.5), each[0], filt.belief, cfg)
         with stage(timer, "filter"):
             report = filt.update_log(loglik) if loglik is not None else None
             est = filt.estimate()

@@ -29,7 +29,8 @@ came by) and each perceived wall w (A'_w the array mirrored in it):
   edge, loss_BTM(x) - loss_BTM(x'_w) - 20 log10(L_d(x'_w) / L_d(x));
 * a wall's end seen from one side only may be a thin end or a thick wall's
   (or an L's) right-angle corner whose other face is out of sight: the loss
-  cue is marginalised over the two (:func:`wedge_hypotheses`).
+  cue is marginalised over the two (:func:`wedge_hypotheses`), with the
+  corner's weight learnt over the session's events.
 
 Deep in the shadow the time difference barely changes along the reflection
 ray; the loss cue and a second viewpoint (the robot moving) carry the range.
@@ -399,7 +400,9 @@ def wedge_hypotheses(edge: EdgeGeometry, origin) -> list[tuple[EdgeGeometry, flo
     from one side only may be a thin end (2 pi) or the corner of a thick wall
     or of an L, whose other face the array cannot see: a right-angle corner
     whose hidden face turns from the seen one toward the hidden side. Each is
-    given half the weight: the loss cue is marginalised over them.
+    given half the weight here; :func:`log_physics` takes the corner's weight
+    (``nlosloc.localize`` carries it from event to event by Bayes' rule on each
+    hypothesis' evidence), and the loss cue is marginalised over them.
     """
     if abs(edge.wedge_angle - 2 * np.pi) > 1e-6:
         return [(edge, 1.0)]
@@ -516,6 +519,8 @@ def log_physics(
     band,
     c: float,
     cfg: PhysicsConfig | None = None,
+    corner_weight: float = 0.5,
+    parts: bool = False,
 ):
     """Log-likelihood of the physics model over the grid.
 
@@ -540,10 +545,19 @@ def log_physics(
     c : float
         m/s.
     cfg : PhysicsConfig, optional
+    corner_weight : float
+        Prior weight, in [0, 1], of the corner hypothesis for a wall's end seen
+        from one side (:func:`wedge_hypotheses`); the thin end gets the rest.
+    parts : bool
+        Also return the likelihood under each hypothesis alone.
 
     Returns
     -------
     (ny, nx) array
+        With ``parts``, also a dict of the likelihood (linear, on the same scale
+        as the returned one before its floor, ``(ny, nx)``) under each hypothesis
+        alone, keyed by wedge angle (rad, rounded to 1e-6): the evidence for
+        each, given a belief, is the belief's mean of it.
     """
     cfg = cfg or PhysicsConfig()
     A = np.asarray(origin, float)
@@ -652,17 +666,31 @@ def log_physics(
         # marginalised over what the edge may be (a thin end or a corner); under a corner
         # hypothesis the cells past its hidden face cannot hold the target
         spec, img_x, img_y = _loss_paths(entries, best_e, near_e, X, Y, edge, b0, l_d, freqs, c)
-        loss_term = np.zeros(X.shape)
-        for wedge, weight in wedge_hypotheses(edge, A):
+        hyps = wedge_hypotheses(edge, A)
+        if len(hyps) > 1:
+            w = float(np.clip(corner_weight, 0.0, 1.0))
+            hyps = [(hyps[0][0], 1.0 - w), (hyps[1][0], w)]
+        terms = []
+        for wedge, weight in hyps:
             pred = _predicted_loss(spec, img_x, img_y, psi, r_s, r_r, l_d, A, wedge, b0, band, c)
             g = np.where(
                 np.isfinite(pred), np.exp(-0.5 * ((loss_db - pred) / cfg.sigma_loss) ** 2), 1.0
             )
-            loss_term += weight * np.where(psi < receiver_angle(A, wedge)[1], g, 0.0)
-        like = like * loss_term
+            terms.append((wedge, weight, np.where(psi < receiver_angle(A, wedge)[1], g, 0.0)))
+        base = like
+        like = base * sum(weight * g for _, weight, g in terms)
+    else:
+        base, terms = like, [(edge, 1.0, np.ones(X.shape))]
     # relative to the best-supported cell (what factors all cells share cancels)
-    if like.size and like.max() > 0:
-        like = like / like.max()
+    scale = 1.0 / like.max() if like.size and like.max() > 0 else 1.0
     out = np.zeros(shape)
-    out[keep] = like
-    return np.log(cfg.floor + (1.0 - cfg.floor) * out)
+    out[keep] = like * scale
+    loglik = np.log(cfg.floor + (1.0 - cfg.floor) * out)
+    if not parts:
+        return loglik
+    each = {}
+    for wedge, _, g in terms:
+        full = np.zeros(shape)
+        full[keep] = base * g * scale
+        each[round(float(wedge.wedge_angle), 6)] = full
+    return loglik, each
