@@ -406,12 +406,15 @@ def localize(
             if g.extent != grid.extent:
                 filt.regrid(g, free=free_of(known, g), new_cells="typical")
                 grid = g
-            new_map = kind == 1 and not np.array_equal(item.occupied, known)
-            if new_map:
+            free = None
+            if kind == 1 and not np.array_equal(item.occupied, known):
                 known = item.occupied
+                free = free_of(known, grid)
+                if np.array_equal(free, filt.free):
+                    free = None  # the map changed, its cells on the grid did not
         # eq. 1: the belief moves on to the observation's time
         with stage(timer, "filter" if kind == 1 else "camera predict"):
-            filt.predict(t, free=free_of(known, grid) if new_map else None)
+            filt.predict(t, free=free)
         if kind == 0:
             # eq. 4: detection / no-detection
             with stage(timer, "camera likelihood"):
