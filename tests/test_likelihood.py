@@ -61,6 +61,12 @@ def test_camera_detection_is_a_gaussian_at_the_map_position():
     assert scan.detections is not None
     no_verdict = Scan(0.0, -0.5, 0.01, np.full(101, 3.0), None)
     assert log_camera(no_verdict, pose, 6.0, 0.9, XS, YS) is None
+    # a frame without a depth profile: a detection still places the target, but "none seen"
+    # says nothing (there is no region it is known to have looked at)
+    blind = Scan(0.0, -0.5, 0.01, np.array([]), np.array([[1.0, 0.5]]))
+    np.testing.assert_array_equal(log_camera(blind, pose, 6.0, 0.9, XS, YS), ll)
+    blind.detections = np.zeros((0, 2))
+    assert log_camera(blind, pose, 6.0, 0.9, XS, YS) is None
 
 
 @pytest.mark.parametrize("k", [3, 5, 8])

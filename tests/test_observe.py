@@ -136,3 +136,18 @@ def test_each_event_knows_only_the_map_seen_so_far():
     # the far end of the x arm, walked toward later, is not yet occupied at the first event
     far = lambda pts: int(np.sum(pts[:, 0] > 7.5))  # noqa: E731
     assert far(obs[0].occupied) < far(occupancy.occupied_points(0.7))
+
+
+def test_frames_without_depth_are_not_mapped_but_localize_runs():
+    """A session may hold frames with detections and no depth profile (``ranges: []``)."""
+    from nlosloc.localize import localize
+
+    session = simulate(load_scene("chamber:5")).session
+    full = observe_session(session)
+    for s in session.scans[1::2]:
+        s.ranges = np.array([])
+    half = observe_session(session)
+    assert [o.kind for o in half] == [o.kind for o in full]
+    res = localize(session)
+    assert len(res.events) == len(full)
+    assert all(np.isfinite([e.x, e.y]).all() for e in res.events)

@@ -163,6 +163,8 @@ def observe_session(
     scans = sorted(session.scans, key=lambda s: s.t)
     t_lo, t_hi = session.poses[0, 0], session.poses[-1, 0]
     scans = [s for s in scans if t_lo <= s.t <= t_hi]
+    # the scans with a depth profile to map and perceive (a frame may carry detections alone)
+    depth = [s for s in scans if len(s.ranges) >= 2]
     nxt = 0
     out = []
     # the map's walls and edges are re-extracted only once the robot has moved or turned
@@ -171,11 +173,11 @@ def observe_session(
     for k, an in enumerate(analyses):
         with stage(timer, "mapping"):
             # every scan up to the event goes into the map (a per-frame cost)
-            while nxt < len(scans) and scans[nxt].t <= an.t:
-                grid.update(scans[nxt], session.pose_at(scans[nxt].t), session.max_range)
+            while nxt < len(depth) and depth[nxt].t <= an.t:
+                grid.update(depth[nxt], session.pose_at(depth[nxt].t), session.max_range)
                 nxt += 1
         with stage(timer, "perception"):
-            latest = scans[nxt - 1] if nxt > 0 else (scans[0] if scans else None)
+            latest = depth[nxt - 1] if nxt > 0 else (depth[0] if depth else None)
             if latest is not None and (
                 perceived is None or _moved(perceived_at, session.pose_at(latest.t), cfg)
             ):
@@ -189,7 +191,7 @@ def observe_session(
             progress(k + 1, len(analyses))
     if occupancy is not None:
         with stage(timer, "mapping"):
-            for sc in scans[nxt:]:
+            for sc in depth[nxt:]:
                 grid.update(sc, session.pose_at(sc.t), session.max_range)
     return out
 

@@ -37,7 +37,8 @@ def log_camera(
     Returns
     -------
     (ny, nx) array or None
-        None when the frame carries no verdict.
+        None when the frame carries no verdict (no detections reported, or
+        none reported without a depth profile to say where it looked).
     """
     if scan.detections is None:
         return None
@@ -47,5 +48,8 @@ def log_camera(
         # several detections: any of them may be the target (a mixture)
         logs = np.stack([log_gaussian(xs, ys, p, cov) for p in pts])
         return np.logaddexp.reduce(logs, axis=0) - np.log(len(pts))
+    if len(scan.ranges) < 2:
+        # no depth profile: no region the frame can be said to have seen empty
+        return None
     mask = detectable_mask(scan, pose, max_range, xs, ys)
     return np.where(mask, np.log(max(1.0 - p_detect, 1e-6)), 0.0)
