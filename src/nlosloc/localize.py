@@ -21,7 +21,6 @@ from nlosloc.likelihood.paper import log_diffraction, log_direct, log_reflection
 from nlosloc.likelihood.physics import PhysicsConfig, log_physics
 from nlosloc.likelihood.visual import log_camera
 from nlosloc.observe import EventObservation, ObserveConfig, edge_geometry, observe_session
-from nlosloc.perception import OccupancyGrid
 from nlosloc.timing import stage
 
 RESULT_FORMAT = "nlosloc-result/1"
@@ -224,19 +223,6 @@ class _GrowingGrid:
         )
 
 
-def free_space(occupancy: OccupancyGrid, grid: Grid) -> np.ndarray:
-    """Cells the target may occupy: not seen occupied by the depth camera, ``(ny, nx)`` bool.
-
-    Parameters
-    ----------
-    occupancy : OccupancyGrid
-        The map of the session's scans.
-    grid : Grid
-        The belief's grid.
-    """
-    return free_of(occupancy.occupied_points(0.7), grid)
-
-
 def free_of(occupied: np.ndarray, grid: Grid) -> np.ndarray:
     """Cells of ``grid`` holding none of the points ``occupied`` (K, 2), m: ``(ny, nx)`` bool."""
     mask = np.ones(grid.shape, dtype=bool)
@@ -363,10 +349,10 @@ def localize(
         Adds the time of each stage: front end, perception, mapping, auditory
         likelihood and filter (predict, update, estimate) per sound event; camera
         predict, likelihood and update per camera frame.
-    observed : (list of EventObservation, OccupancyGrid), optional
-        What :func:`nlosloc.observe.observe_session` made of this session (with
-        the map it filled) under ``cfg.observe``, to reuse: methods compared on
-        one session share their front end and perception.
+    observed : list of EventObservation, optional
+        What :func:`nlosloc.observe.observe_session` made of this session under
+        ``cfg.observe``, to reuse: methods compared on one session share their
+        front end and perception.
 
     Returns
     -------
@@ -377,13 +363,12 @@ def localize(
         from nlosloc.likelihood.calibration import default_calibration
 
         calibration = default_calibration()
-    # one map of the scans, built while observing the events; each event keeps what it held
-    # occupied then (the free space the filter uses from that event on)
+    # each event keeps what the map held occupied then (the free space the filter uses from
+    # that event on)
     if observed is None:
-        occupancy = OccupancyGrid(resolution=cfg.observe.resolution)
-        observations = observe_session(session, cfg.observe, occupancy=occupancy, timer=timer)
+        observations = observe_session(session, cfg.observe, timer=timer)
     else:
-        observations, occupancy = observed
+        observations = observed
     camera = cfg.method != "direct-only"
     items = [(s.t, 0, s) for s in session.scans if camera and s.detections is not None]
     items += [(o.t, 1, o) for o in observations]
@@ -434,8 +419,8 @@ def localize(
         prior = filt.belief.copy() if keep_beliefs else None
         # eq. 9 (or the physics model): the event's auditory likelihood
         with stage(timer, "auditory likelihood"):
-            edge = edge_geometry(item) if cfg.method == "physics" else None
-            key = None if edge is None else tuple(np.round(edge.point / 0.25).astype(int))
+            d = item.diffraction
+            key = tuple(np.round(d.point / 0.25).astype(int)) if d and d.matched else None
             each = []
             loglik = (
                 None

@@ -210,7 +210,6 @@ def run_case(case: Case, methods=None, doa: bool = True) -> dict:
     """
     from nlosloc.localize import METHODS, LocalizeConfig, localize
     from nlosloc.observe import observe_session
-    from nlosloc.perception import OccupancyGrid
     from nlosloc.timing import StageTimer
 
     methods = METHODS if methods is None else tuple(methods)
@@ -223,9 +222,8 @@ def run_case(case: Case, methods=None, doa: bool = True) -> dict:
     # the front end and perception do not depend on the method: once, shared by all
     shared = StageTimer()
     cfg0 = LocalizeConfig()
-    occupancy = OccupancyGrid(resolution=cfg0.observe.resolution)
     t = time.perf_counter()
-    observations = observe_session(sim.session, cfg0.observe, occupancy=occupancy, timer=shared)
+    observations = observe_session(sim.session, cfg0.observe, timer=shared)
     observe_s = time.perf_counter() - t
     for method in methods:
         timer = StageTimer()
@@ -237,7 +235,7 @@ def run_case(case: Case, methods=None, doa: bool = True) -> dict:
             sim.session,
             dataclasses.replace(cfg0, method=method),
             timer=timer,
-            observed=(observations, occupancy),
+            observed=observations,
         )
         total = time.perf_counter() - t + observe_s
         timing[method] = {

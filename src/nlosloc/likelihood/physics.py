@@ -119,6 +119,16 @@ class EdgeGeometry:
     wedge_angle: float = 2 * np.pi
 
 
+def nlos_angle(edge: EdgeGeometry, b0: float, x, y):
+    """How far each point lies past the shadow boundary, about the edge, rad.
+
+    ``b0`` is the bearing of the edge from the array (the boundary's
+    direction); positive toward the hidden side (``edge.side``), in [-pi, pi).
+    """
+    E = edge.point
+    return edge.side * ((np.arctan2(y - E[1], x - E[0]) - b0 + np.pi) % (2 * np.pi) - np.pi)
+
+
 def receiver_angle(origin, edge: EdgeGeometry) -> tuple[float, float]:
     """The array's angle about the edge from the far face, and the largest NLOS angle.
 
@@ -245,16 +255,22 @@ def _mirror(p, w) -> np.ndarray:
     return p - 2.0 * ((p - w.p0) @ w.normal) * w.normal
 
 
-def _crossing(w, E, cfg, px0, py0, qx, qy):
-    """Where segments p -> q cross the line of wall ``w``, and whether on the wall.
+def _margins(w, E, cfg) -> tuple[float, float]:
+    """How far wall ``w`` may reach past its ends ``p0``, ``p1``, m.
 
     Walls are seen only in part: they may reach ``cfg.wall_margin`` beyond what
     was seen, except at an end that is the diffraction edge ``E`` itself (there
     the wall really ends).
     """
-    n = w.normal
     m0 = 0.0 if np.hypot(*(w.p0 - E)) < 0.1 else cfg.wall_margin
     m1 = 0.0 if np.hypot(*(w.p1 - E)) < 0.1 else cfg.wall_margin
+    return m0, m1
+
+
+def _crossing(w, E, cfg, px0, py0, qx, qy):
+    """Where segments p -> q cross the line of wall ``w``, and whether on it (:func:`_margins`)."""
+    n = w.normal
+    m0, m1 = _margins(w, E, cfg)
     dx, dy = qx - px0, qy - py0
     den = n[0] * dx + n[1] * dy
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -267,8 +283,7 @@ def _crossing(w, E, cfg, px0, py0, qx, qy):
 
 def _from_wall(A, w, E, cfg, azimuth: float) -> bool:
     """Whether a direction from ``A`` (rad) meets wall ``w`` (with its margins), within 3 sigma."""
-    m0 = 0.0 if np.hypot(*(w.p0 - E)) < 0.1 else cfg.wall_margin
-    m1 = 0.0 if np.hypot(*(w.p1 - E)) < 0.1 else cfg.wall_margin
+    m0, m1 = _margins(w, E, cfg)
     q0, q1 = w.p0 - m0 * w.direction, w.p1 + m1 * w.direction
     a0, a1 = np.arctan2(*(q0 - A)[::-1]), np.arctan2(*(q1 - A)[::-1])
     # the arc from a0 to a1 that the wall spans (under pi: A sees the wall from one side)
@@ -346,12 +361,9 @@ def _wall_paths(w, A, E, X, Y, r_s, l_d, c, cfg, others=()):
     n = w.normal
     out = []
 
-    def crossing(px0, py0, qx, qy):
-        return _crossing(w, E, cfg, px0, py0, qx, qy)
-
     # specular: x -> A' (A mirrored) crosses the wall at P
     a_img = _mirror(A, w)
-    px, py, valid = crossing(X, Y, a_img[0], a_img[1])
+    px, py, valid = _crossing(w, E, cfg, X, Y, a_img[0], a_img[1])
     if others and valid.any():
         v = np.flatnonzero(valid)
         blocked = crosses_walls(X[v], Y[v], px[v], py[v], others) | crosses_walls(
@@ -364,7 +376,7 @@ def _wall_paths(w, A, E, X, Y, r_s, l_d, c, cfg, others=()):
     # wall then edge: x' (x mirrored) -> E crosses the wall
     side = (X - w.p0[0]) * n[0] + (Y - w.p0[1]) * n[1]
     xi, yi = X - 2 * side * n[0], Y - 2 * side * n[1]
-    hx, hy, ok2 = crossing(xi, yi, np.full(X.shape, E[0]), np.full(X.shape, E[1]))
+    hx, hy, ok2 = _crossing(w, E, cfg, xi, yi, np.full(X.shape, E[0]), np.full(X.shape, E[1]))
     ok2 &= side > 0
     if others and ok2.any():
         v = np.flatnonzero(ok2)
@@ -383,7 +395,7 @@ def _wall_paths(w, A, E, X, Y, r_s, l_d, c, cfg, others=()):
         )
     )
     # edge then wall: E -> A' crosses the wall at Q
-    qx, qy, ok3 = crossing(np.array(E[0]), np.array(E[1]), a_img[0], a_img[1])
+    qx, qy, ok3 = _crossing(w, E, cfg, np.array(E[0]), np.array(E[1]), a_img[0], a_img[1])
     if ok3 and others:
         ok3 = not (crosses_walls(E[0], E[1], qx, qy, others) | crosses_walls(qx, qy, *A, others))
     if ok3 and (E - w.p0) @ n > 0:
@@ -412,7 +424,7 @@ def wedge_hypotheses(edge: EdgeGeometry, origin) -> list[tuple[EdgeGeometry, flo
     best = None
     for sgn in (1.0, -1.0):
         h = np.array([-sgn * f[1], sgn * f[0]])  # f turned by +-90 degrees
-        psi_h = edge.side * ((np.arctan2(h[1], h[0]) - b0 + np.pi) % (2 * np.pi) - np.pi)
+        psi_h = nlos_angle(edge, b0, edge.point[0] + h[0], edge.point[1] + h[1])
         if best is None or psi_h > best[0]:
             best = (psi_h, h)
     u = f + best[1]
@@ -432,7 +444,6 @@ def _loss_paths(entries, best_e, near_e, X, Y, edge, b0, l_d, freqs, c):
     near the edge; and ``img_x``, ``img_y`` (m, NaN elsewhere): the cell's
     image, for a wall-then-edge path.
     """
-    E = edge.point
     use = best_e.copy()
     img_x, img_y = np.full(X.shape, np.nan), np.full(X.shape, np.nan)
     for e_i in np.unique(best_e[best_e >= 0]).tolist():
@@ -441,8 +452,7 @@ def _loss_paths(entries, best_e, near_e, X, Y, edge, b0, l_d, freqs, c):
             use[on] = near_e[on]
         elif model[0] == "wall-edge":
             xi, yi = model[1][on], model[2][on]
-            wrapped = (np.arctan2(yi - E[1], xi - E[0]) - b0 + np.pi) % (2 * np.pi) - np.pi
-            lit = edge.side * wrapped <= 0
+            lit = nlos_angle(edge, b0, xi, yi) <= 0
             idx = np.flatnonzero(on)
             use[idx[lit]] = near_e[idx[lit]]
             img_x[idx[~lit]], img_y[idx[~lit]] = xi[~lit], yi[~lit]
@@ -487,8 +497,7 @@ def _predicted_loss(spec, img_x, img_y, psi, r_s, r_r, l_d, A, wedge, b0, band, 
     if is_img.any():
         idx = np.flatnonzero(is_img)
         xi, yi = img_x[idx], img_y[idx]
-        wrapped = (np.arctan2(yi - E[1], xi - E[0]) - b0 + np.pi) % (2 * np.pi) - np.pi
-        psi_i = wedge.side * wrapped
+        psi_i = nlos_angle(wedge, b0, xi, yi)
         ok = psi_i < psi_max
         idx, xi, yi, psi_i = idx[ok], xi[ok], yi[ok], psi_i[ok]
         if len(idx):
@@ -565,7 +574,7 @@ def log_physics(
     X, Y = np.meshgrid(xs, ys)
     # NLOS angle of each cell behind the shadow boundary (positive into the hidden side)
     b0 = np.arctan2(*(E - A)[::-1])
-    psi = edge.side * ((np.arctan2(Y - E[1], X - E[0]) - b0 + np.pi) % (2 * np.pi) - np.pi)
+    psi = nlos_angle(edge, b0, X, Y)
     theta_r, psi_max = receiver_angle(A, edge)
     r_s = np.hypot(X - E[0], Y - E[1])
     r_r = float(np.hypot(*(E - A)))
