@@ -37,8 +37,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from nlosloc.audio.arrivals import ArrivalConfig, estimate_band, leading_edge
-from nlosloc.audio.frontend import spectral_centroid, windows_for_band
+from nlosloc.audio.arrivals import (
+    ArrivalConfig,
+    band_from_psd,
+    event_and_noise_psd,
+    leading_edge,
+)
+from nlosloc.audio.frontend import centroid_from_psd, windows_for_band
 from nlosloc.errors import SceneError
 from nlosloc.geometry import cross2, point_segment_distance
 from nlosloc.propagation.paths import PathConfig, find_paths
@@ -699,14 +704,13 @@ def _noise_for_snr(lay: _Layout, centre_paths, rounds: int = 8, tol: float = 0.0
         for k, (y, mics) in enumerate(heard):
             # the centre's signal on every channel, with independent noise
             seg, noise = y[:, None] + s * white[0], s * white[1]
-            band = estimate_band(seg, noise, fs)
+            psd = event_and_noise_psd(seg, noise, fs)  # the band and the centroid from one pair
+            band = band_from_psd(*psd, fs)
             if band == (max(100.0, 0.01 * fs), 0.45 * fs):  # nothing stands out
                 return None
             frac = (band[1] - band[0]) / (0.5 * fs)
             if windows[k] is None:  # sized by the spectral centroid, which the noise hardly moves
-                windows[k] = windows_for_band(
-                    ArrivalConfig(), band, spectral_centroid(seg, noise, fs, band)
-                )
+                windows[k] = windows_for_band(ArrivalConfig(), band, centroid_from_psd(*psd, band))
             onset = leading_edge(y, lay.lead, s * np.sqrt(frac), int(round(windows[k].frame * fs)))
             s0 = max(int(np.floor(onset)) - 4, 0)
             win = mics[:, s0 : s0 + int(round(windows[k].direction_window * fs))]
