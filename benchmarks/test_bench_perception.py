@@ -18,8 +18,8 @@ from nlosloc.perception import (
     interpolate_pose,
     scan_points,
 )
-from nlosloc.scene import load_scene
-from nlosloc.simulate import simulate
+from nlosloc.sim.scene import load_scene
+from nlosloc.sim.simulate import simulate
 
 
 @pytest.fixture(scope="module")

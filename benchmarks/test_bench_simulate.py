@@ -9,9 +9,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-from nlosloc.bench import ring_array
-from nlosloc.scene import load_scene
-from nlosloc.simulate import simulate
+from nlosloc.bench.frontend import ring_array
+from nlosloc.sim.scene import load_scene
+from nlosloc.sim.simulate import simulate
 
 
 @pytest.fixture(scope="module")

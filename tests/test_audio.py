@@ -7,12 +7,12 @@ import pytest
 
 from nlosloc.audio.arrivals import aic_onset, estimate_band, leading_edge
 from nlosloc.audio.beamform import SrpPhat, local_peaks
-from nlosloc.audio.bounds import crb_azimuth_uca
-from nlosloc.audio.evaluate import score_arrivals, summarize
 from nlosloc.audio.events import detect_events
 from nlosloc.audio.frontend import analyse_audio
-from nlosloc.scene import load_scene
-from nlosloc.simulate import simulate
+from nlosloc.bench.arrivals import score_arrivals, summarize
+from nlosloc.bench.bounds import crb_azimuth_uca
+from nlosloc.sim.scene import load_scene
+from nlosloc.sim.simulate import simulate
 
 FS = 48000.0
 
@@ -163,7 +163,7 @@ def _two_storey():
 def test_two_storey_array_flags_steep_arrivals(elevation_deg, vertical):
     from nlosloc.audio.arrivals import extract_arrivals, noise_reference
     from nlosloc.audio.beamform import unit_vectors
-    from nlosloc.signals import clicker_pulse
+    from nlosloc.sim.signals import clicker_pulse
 
     rng = np.random.default_rng(11)
     mics = _two_storey() - [0, 0, 1.0]

@@ -11,8 +11,8 @@ import pytest
 from scipy import integrate
 from scipy.special import modfresnelm
 
-from nlosloc.propagation.btm import WedgeGeometry, btm_bin_integrals, btm_transfer_function
-from nlosloc.propagation.utd import (
+from nlosloc.sim.propagation.btm import WedgeGeometry, btm_bin_integrals, btm_transfer_function
+from nlosloc.sim.propagation.utd import (
     kurze_anderson_attenuation,
     maekawa_attenuation,
     utd_diffraction_coefficient,

@@ -17,7 +17,6 @@ from nlosloc.likelihood.calibration import (
     CalibrationError,
     CalibrationSetup,
     calibrate,
-    calibrate_cli,
     calibration_points,
     default_calibration,
     default_path,
@@ -25,8 +24,8 @@ from nlosloc.likelihood.calibration import (
     load_calibration,
     predicted_loss,
 )
-from nlosloc.propagation.btm import btm_transfer_function
-from nlosloc.world import Edge, build_world, nlos_angle
+from nlosloc.sim.propagation.btm import btm_transfer_function
+from nlosloc.sim.world import Edge, build_world, nlos_angle
 
 C = 343.0
 THIN = 2.0 * np.pi
@@ -453,38 +452,3 @@ def test_missing_file_names_the_file(tmp_path):
 def test_constructor_rejects_nan(default_cal):
     with pytest.raises(CalibrationError, match="coefficients"):
         Calibration(**(default_cal.__dict__ | {"coefficients": (0.0, float("nan"))}))
-
-
-# ---------------------------------------------------------------- CLI glue
-
-
-def test_calibrate_cli_maps_options(monkeypatch, tmp_path, default_cal):
-    seen = {}
-
-    def fake(**kwargs):
-        seen.update(kwargs)
-        return default_cal
-
-    monkeypatch.setattr(cal_mod, "calibrate", fake)
-    out = tmp_path / "c.json"
-    got = calibrate_cli(
-        {
-            "command": "calibrate",
-            "wedge_angle_deg": 270,
-            "r_receiver": 3.0,
-            "r_source": None,
-            "band": [1000, 4000],
-            "degree": 3,
-            "receiver_angle_deg": 10.0,
-            "out": out,
-        }
-    )
-    assert got is default_cal
-    assert seen == {
-        "wedge_angle": pytest.approx(CORNER),
-        "receiver_angle": pytest.approx(np.deg2rad(10.0)),
-        "r_receiver": 3.0,
-        "band": (1000.0, 4000.0),
-        "degree": 3,
-    }
-    assert Calibration.from_json(out) == default_cal

@@ -14,7 +14,7 @@ import soundfile as sf
 from nlosloc import __version__
 from nlosloc.cli import main
 from nlosloc.io import read_session
-from nlosloc.scene import builtin_scene_names, load_scene
+from nlosloc.sim.scene import builtin_scene_names, load_scene
 from test_scene import BAD_IDS, BAD_SCENES, write_scene
 
 SESSION_FILES = ["session.toml", "audio.wav", "poses.csv", "scans.jsonl", "truth.csv"]

@@ -5,9 +5,9 @@ import json
 import numpy as np
 import pytest
 
-from nlosloc.crosscheck import crosscheck_ism, match_arrivals, rir_arrivals
-from nlosloc.geometry import GeometryError
-from nlosloc.propagation.render import RenderConfig, render_impulse
+from nlosloc.bench.crosscheck import crosscheck_ism, match_arrivals, rir_arrivals
+from nlosloc.sim.geometry import GeometryError
+from nlosloc.sim.propagation.render import RenderConfig, render_impulse
 
 pytest.importorskip("pyroomacoustics")
 

@@ -1,4 +1,4 @@
-"""Case tables and properties for :mod:`nlosloc.geometry`."""
+"""Case tables and properties for :mod:`nlosloc.sim.geometry`."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from nlosloc.geometry import (
+from nlosloc.sim.geometry import (
     GeometryError,
     as_points,
     cross2,

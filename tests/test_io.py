@@ -20,8 +20,8 @@ import soundfile as sf
 
 from nlosloc.errors import SessionError
 from nlosloc.io import SESSION_FORMAT, Scan, Session, read_session, write_session
-from nlosloc.scene import load_scene
-from nlosloc.simulate import simulate
+from nlosloc.sim.scene import load_scene
+from nlosloc.sim.simulate import simulate
 
 FIXTURES = Path(__file__).parent / "fixtures"
 SESSIONS = FIXTURES / "sessions"

@@ -5,12 +5,13 @@ import pytest
 
 from nlosloc.io import Scan
 from nlosloc.likelihood.paper import diffraction_direction, reflection_direction
-from nlosloc.likelihood.physics import EdgeGeometry, log_physics, receiver_angle
+from nlosloc.likelihood.physics import log_physics, receiver_angle
 from nlosloc.likelihood.rays import log_gaussian, log_ray
 from nlosloc.likelihood.visual import log_camera
-from nlosloc.observe import edge_geometry, observe_session
-from nlosloc.scene import load_scene
-from nlosloc.simulate import simulate
+from nlosloc.observe import observe_session
+from nlosloc.perception.wedge import Wedge
+from nlosloc.sim.scene import load_scene
+from nlosloc.sim.simulate import simulate
 
 XS = np.arange(-1.0, 6.0, 0.05)
 YS = np.arange(-4.0, 3.0, 0.05)
@@ -87,7 +88,7 @@ def test_published_directions_point_at_the_target(k):
 
 
 def test_receiver_angle_of_the_chamber():
-    edge = EdgeGeometry(np.array([2.0, 0.5]), -1, np.array([0.0, -1.0]))
+    edge = Wedge(np.array([2.0, 0.5]), -1, np.array([0.0, -1.0]))
     theta_r, psi_max = receiver_angle(np.array([0.0, 0.0]), edge)
     # the array sees the screen's end at 284 deg from its face; 104 deg of shadow behind it
     assert np.degrees(theta_r) == pytest.approx(284.04, abs=0.01)
@@ -104,7 +105,7 @@ def test_physics_likelihood_supports_the_target_and_not_the_lit_region(k):
         XS,
         YS,
         obs.origin,
-        edge_geometry(obs),
+        obs.edge,
         obs.walls,
         an.first.onset,
         later,

@@ -8,8 +8,8 @@ import pytest
 from nlosloc.cli import main
 from nlosloc.io import write_session
 from nlosloc.localize import LocalizeConfig, errors_against_truth, localize
-from nlosloc.scene import load_scene
-from nlosloc.simulate import simulate
+from nlosloc.sim.scene import load_scene
+from nlosloc.sim.simulate import simulate
 
 
 @pytest.fixture(scope="module")
@@ -97,7 +97,7 @@ def test_a_1_khz_pulse_band_limited_to_3_khz(k):
     """Not our clicker: a 2-cycle 1 kHz Gabor pulse (energy below ~2.5 kHz)."""
     import dataclasses
 
-    from nlosloc.scene import SourceConfig
+    from nlosloc.sim.scene import SourceConfig
 
     scene = load_scene(f"chamber:{k}")
     scene = dataclasses.replace(
@@ -116,8 +116,8 @@ def test_baselines_run_in_the_same_filter():
     import numpy as np
 
     from nlosloc.localize import LocalizeConfig, errors_against_truth, localize
-    from nlosloc.scene import load_scene
-    from nlosloc.simulate import simulate
+    from nlosloc.sim.scene import load_scene
+    from nlosloc.sim.simulate import simulate
 
     sim = simulate(load_scene("chamber:6"))
     err = {}
@@ -140,8 +140,8 @@ def test_grid_grows_with_the_map_seen_so_far():
     # the walking robot sees more of the corridor as it goes: the grid (what was seen so far
     # plus the margin) grows, and the kept fields all come back on the final grid
     from nlosloc.localize import LocalizeConfig, localize, session_grid
-    from nlosloc.scene import load_scene
-    from nlosloc.simulate import simulate
+    from nlosloc.sim.scene import load_scene
+    from nlosloc.sim.simulate import simulate
 
     sim = simulate(load_scene("corridor"))
     cfg = LocalizeConfig(method="paper")

@@ -9,8 +9,8 @@ import pytest
 from nlosloc.cli import main
 from nlosloc.io import write_session
 from nlosloc.observe import observe_session
-from nlosloc.scene import load_scene
-from nlosloc.simulate import simulate
+from nlosloc.sim.scene import load_scene
+from nlosloc.sim.simulate import simulate
 
 EDGE = np.array([2.0, 0.5])
 

@@ -14,10 +14,10 @@ import distributed
 import numpy as np
 import pytest
 
+from nlosloc.bench.parallel import ClusterError, JobError, run_map
 from nlosloc.errors import NlosError, SceneError
-from nlosloc.parallel import ClusterError, JobError, run_map
-from nlosloc.scene import load_scene
-from nlosloc.simulate import simulate
+from nlosloc.sim.scene import load_scene
+from nlosloc.sim.simulate import simulate
 
 
 @pytest.fixture(scope="module")
@@ -173,7 +173,7 @@ def test_workers_use_one_blas_thread(tmp_path):
         "import os\n"
         "import numpy  # noqa: F401\n"
         "import threadpoolctl\n"
-        "from nlosloc.parallel import run_map\n\n"
+        "from nlosloc.bench.parallel import run_map\n\n"
         "def blas_threads(_):\n"
         "    info = threadpoolctl.threadpool_info()\n"
         "    return [p['num_threads'] for p in info], os.environ['OMP_NUM_THREADS']\n\n"
@@ -196,7 +196,7 @@ def test_workers_use_one_blas_thread(tmp_path):
 
 def test_bench_cases_on_a_cluster_equal_the_serial_run(cluster):
     # the benchmark's own job: every figure but the times is identical on Dask
-    from nlosloc.suites import Case, run_case
+    from nlosloc.bench.suites import Case, run_case
 
     cases = [Case("los", "los", 0, (3.0, 0.5)), Case("chamber", "chamber:4", 1)]
 

@@ -18,7 +18,6 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from matplotlib.path import Path as MplPath
 
-from nlosloc.geometry import point_segment_distance, ray_cast
 from nlosloc.io import Scan
 from nlosloc.perception import (
     OccupancyGrid,
@@ -41,9 +40,11 @@ from nlosloc.perception import (
     split_merge_thresholds,
     trace_beams,
 )
-from nlosloc.propagation.paths import find_paths
-from nlosloc.scene import load_scene
-from nlosloc.simulate import detectable, simulate
+from nlosloc.poses import PoseError
+from nlosloc.sim.geometry import point_segment_distance, ray_cast
+from nlosloc.sim.propagation.paths import find_paths
+from nlosloc.sim.scene import load_scene
+from nlosloc.sim.simulate import detectable, simulate
 
 DEG = math.pi / 180.0
 SEEDS = range(6)  # noise seeds of the built-in scene checks
@@ -135,7 +136,7 @@ def test_interpolate_pose_linear_and_shortest_arc():
     short = 2 * math.pi - 6.0
     assert out[2] == pytest.approx(math.remainder(3.0 + 0.25 * short, 2 * math.pi), abs=1e-12)
     np.testing.assert_allclose(interpolate_pose(poses, [0.0, 1.0])[:, :2], [[0, 0], [2, -4]])
-    with pytest.raises(PerceptionError, match=r"outside the pose span \[0, 1\] s"):
+    with pytest.raises(PoseError, match=r"outside the pose span \[0, 1\] s"):
         interpolate_pose(poses, 1.5)
 
 
@@ -670,7 +671,7 @@ def test_bad_points_and_parameters():
         detectable_mask(GOOD_SCAN, [0, 0, 0], 6.0, np.zeros((2, 2)), [0.0])
     with pytest.raises(PerceptionError, match=r"fov: .* keeps fewer than two beams"):
         detectable_region(GOOD_SCAN, [0, 0, 0], 6.0, fov=0.01)
-    with pytest.raises(PerceptionError, match=r"poses: expected \(N, 4\) rows"):
+    with pytest.raises(PoseError, match=r"poses: expected \(N, 4\) rows"):
         interpolate_pose(np.zeros((3, 3)), 0.0)
     with pytest.raises(ValueError, match=r"poses: expected finite values"):
         interpolate_pose(np.array([[0.0, 0, 0, np.nan], [1.0, 0, 0, 0]]), 0.5)

@@ -10,7 +10,8 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from nlosloc.likelihood.physics import EdgeGeometry, crosses_walls, log_physics
+from nlosloc.likelihood.physics import crosses_walls, log_physics
+from nlosloc.perception.wedge import Wedge
 
 C = 343.0
 
@@ -49,7 +50,7 @@ T = np.array([7.0, 5.0])
 INNER = seg([1.0, 2.0], [6.0, 2.0])
 FLOOR = seg([8.0, 0.0], [1.0, 0.0])
 FAR = seg([8.0, 3.0], [8.0, 0.0])
-EDGE = EdgeGeometry(E, 1, np.array([-1.0, 0.0]), 2 * np.pi)
+EDGE = Wedge(E, 1, np.array([-1.0, 0.0]), 2 * np.pi)
 XS = np.arange(4.0, 9.0, 0.05)
 YS = np.arange(1.0, 8.0, 0.05)
 
@@ -253,7 +254,7 @@ def test_wall_then_edge_level_is_btm_of_the_image_over_btm_of_the_cell(wedge_ang
     """M_r - M_d of the path T -> far wall -> E -> A, against BTM evaluated directly."""
     from nlosloc.likelihood.losstable import table_axes
     from nlosloc.likelihood.physics import _predicted_loss, receiver_angle, wedge_hypotheses
-    from nlosloc.propagation.btm import WedgeGeometry, btm_transfer_function
+    from nlosloc.sim.propagation.btm import WedgeGeometry, btm_transfer_function
 
     wedge = [w for w, _ in wedge_hypotheses(EDGE, A2) if w.wedge_angle == wedge_angle][0]
     img = np.array([9.0, 5.0])  # T mirrored in x = 8

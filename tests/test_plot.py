@@ -8,9 +8,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from nlosloc.plot import plot_scene, plot_signals, save_simulation_figure  # noqa: E402
-from nlosloc.scene import load_scene  # noqa: E402
-from nlosloc.simulate import simulate  # noqa: E402
+from nlosloc.sim.scene import load_scene  # noqa: E402
+from nlosloc.sim.simulate import simulate  # noqa: E402
+from nlosloc.viz import plot_scene, plot_signals, save_simulation_figure  # noqa: E402
 
 
 @pytest.fixture(scope="module")

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
-from nlosloc.propagation.paths import PathConfig, find_paths
-from nlosloc.propagation.render import RenderConfig, render_impulse, render_paths
-from nlosloc.world import build_world
+from nlosloc.sim.propagation.paths import PathConfig, find_paths
+from nlosloc.sim.propagation.render import RenderConfig, render_impulse, render_paths
+from nlosloc.sim.world import build_world
 
 FS = 48000.0
 C = 343.0

@@ -12,10 +12,7 @@ from collections import Counter
 import numpy as np
 import pytest
 
-from nlosloc.errors import SceneError
-from nlosloc.geometry import point_segment_distance
-from nlosloc.propagation.paths import PathConfig, find_paths
-from nlosloc.rooms import (
+from nlosloc.bench.rooms import (
     RoomConfig,
     parse_room_spec,
     room,
@@ -24,9 +21,12 @@ from nlosloc.rooms import (
     room_scene,
     rooms_suite,
 )
-from nlosloc.scene import Scene, mic_positions
-from nlosloc.simulate import detectable, simulate
-from nlosloc.world import nlos_angle
+from nlosloc.errors import SceneError
+from nlosloc.sim.geometry import point_segment_distance
+from nlosloc.sim.propagation.paths import PathConfig, find_paths
+from nlosloc.sim.scene import Scene, mic_positions
+from nlosloc.sim.simulate import detectable, simulate
+from nlosloc.sim.world import nlos_angle
 
 
 @pytest.fixture(scope="module")

@@ -18,8 +18,8 @@ import pytest
 import soundfile as sf
 
 from nlosloc.errors import SceneError
-from nlosloc.scene import builtin_scene_names, load_scene, mic_positions
-from nlosloc.simulate import simulate
+from nlosloc.sim.scene import builtin_scene_names, load_scene, mic_positions
+from nlosloc.sim.simulate import simulate
 
 # ---------------------------------------------------------------------------
 # a minimal valid scene, written as TOML, with one key overridden per test
@@ -363,7 +363,7 @@ def test_los():
 
 @pytest.mark.parametrize("name", ["chamber", "corridor", "los"])
 def test_builtin_loads_from_a_copied_file(name, tmp_path):
-    src = resources.files("nlosloc") / "scenes" / f"{name}.toml"
+    src = resources.files("nlosloc.sim") / "scenes" / f"{name}.toml"
     path = tmp_path / f"{name}.toml"
     path.write_text(src.read_text())
     a, b = load_scene(name), load_scene(path)
@@ -397,7 +397,7 @@ def test_wav_source_relative_to_scene_file(tmp_path, monkeypatch):
     ],
 )
 def test_limits_of_sizes(tmp_path, change, match):
-    from nlosloc.scene import builtin_scene_text
+    from nlosloc.sim.scene import builtin_scene_text
 
     text = builtin_scene_text("chamber")
     key, _ = change.split(" = ")
@@ -409,7 +409,7 @@ def test_limits_of_sizes(tmp_path, change, match):
 
 
 def test_wall_that_doubles_back_is_rejected(tmp_path):
-    from nlosloc.scene import builtin_scene_text
+    from nlosloc.sim.scene import builtin_scene_text
 
     text = builtin_scene_text("corridor").replace(
         "points = [[-0.5, 2.1], [5.9, 2.1], [5.9, 9.0]]",

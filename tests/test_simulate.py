@@ -5,9 +5,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-from nlosloc.scene import load_scene
-from nlosloc.signals import clicker_pulse, gabor_pulse, ricker_pulse
-from nlosloc.simulate import simulate
+from nlosloc.sim.scene import load_scene
+from nlosloc.sim.signals import clicker_pulse, gabor_pulse, ricker_pulse
+from nlosloc.sim.simulate import simulate
 
 
 @pytest.fixture(scope="module")
@@ -180,7 +180,7 @@ def test_two_storey_array_layout(tmp_path):
 
 
 def load_scene_text(name):
-    from nlosloc.scene import builtin_scene_text
+    from nlosloc.sim.scene import builtin_scene_text
 
     return builtin_scene_text(name)
 
@@ -214,7 +214,7 @@ def test_wav_source_signal_is_used(tmp_path):
     ("k", "angle"), list(enumerate([-20, 5, 12, 20, 30, 40, 50, 65, 80], start=1))
 )
 def test_chamber_positions_have_their_documented_nlos_angles(k, angle):
-    from nlosloc.world import nlos_angle
+    from nlosloc.sim.world import nlos_angle
 
     scene = load_scene(f"chamber:{k}")
     world = scene.world()

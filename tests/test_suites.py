@@ -5,11 +5,11 @@ import json
 import numpy as np
 import pytest
 
-from nlosloc.benchreport import markdown_table, summarize
+from nlosloc.bench.report import markdown_table, summarize
+from nlosloc.bench.suites import Case, case_scene, event_truths, run_case, suite_cases, suite_names
 from nlosloc.cli import main
-from nlosloc.scene import load_scene
-from nlosloc.simulate import simulate
-from nlosloc.suites import Case, case_scene, event_truths, run_case, suite_cases, suite_names
+from nlosloc.sim.scene import load_scene
+from nlosloc.sim.simulate import simulate
 
 
 def test_suites_have_their_cases():

@@ -1,4 +1,4 @@
-"""Case tables for :mod:`nlosloc.world`: faces, edges, occlusion and NLOS angles."""
+"""Case tables for :mod:`nlosloc.sim.world`: faces, edges, occlusion and NLOS angles."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from nlosloc.geometry import offset_polyline, point_in_polygon, polygon_signed_area
-from nlosloc.world import Edge, World, build_world, nlos_angle
+from nlosloc.sim.geometry import offset_polyline, point_in_polygon, polygon_signed_area
+from nlosloc.sim.world import Edge, World, build_world, nlos_angle
 
 PI = math.pi
 TAU = 2.0 * math.pi

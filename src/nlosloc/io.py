@@ -19,6 +19,7 @@ import soundfile as sf
 
 from nlosloc import __version__
 from nlosloc.errors import SessionError
+from nlosloc.poses import interpolate_pose as _interpolate
 
 SESSION_FORMAT = "nlosloc-session/1"
 
@@ -122,10 +123,8 @@ def interpolate_pose(poses: np.ndarray, t, where: str = "poses") -> np.ndarray:
 
     Errors name ``where`` (the poses file).
     """
-    from nlosloc.perception.scan import interpolate_pose as _interp
-
     try:
-        return _interp(poses, t)
+        return _interpolate(poses, t)
     except ValueError as e:
         raise SessionError(f"{where}: {e}") from None
 

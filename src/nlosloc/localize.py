@@ -20,7 +20,7 @@ from nlosloc.filter import Grid, GridFilter, regrid, resample_nearest
 from nlosloc.likelihood.paper import log_diffraction, log_direct, log_reflection
 from nlosloc.likelihood.physics import PhysicsConfig, log_physics
 from nlosloc.likelihood.visual import log_camera
-from nlosloc.observe import EventObservation, ObserveConfig, edge_geometry, observe_session
+from nlosloc.observe import EventObservation, ObserveConfig, observe_session
 from nlosloc.timing import stage
 
 RESULT_FORMAT = "nlosloc-result/1"
@@ -273,7 +273,7 @@ def auditory_log_likelihood(
         return log_direct(
             xs, ys, obs.origin, an.first.azimuth_map, cfg.sigma_direct, cfg.range_scale
         )
-    edge = edge_geometry(obs)
+    edge = obs.edge
     if edge is None:
         return None
     if cfg.method == "physics":

@@ -23,7 +23,7 @@ import numpy as np
 
 from nlosloc.audio.arrivals import Arrival
 from nlosloc.audio.frontend import EventAnalysis, FrontEndConfig, analyse_audio
-from nlosloc.geometry import wrap_angle
+from nlosloc.audio.spectra import diffraction_loss
 from nlosloc.perception import (
     Association,
     OccupancyGrid,
@@ -34,6 +34,8 @@ from nlosloc.perception import (
     robot_to_map,
     scan_segments,
 )
+from nlosloc.perception.wedge import Wedge
+from nlosloc.sim.geometry import wrap_angle
 from nlosloc.timing import stage
 
 
@@ -108,6 +110,9 @@ class EventObservation:
     occupied : (K, 2) array
         Centres of the cells the map holds occupied when the event is heard (from
         the scans up to it: what the robot knows then), map frame, metres.
+    edge : Wedge or None
+        The diffraction edge the first arrival is tied to, as seen from
+        ``origin`` (None when it is tied to none, or the edge ends no segment).
     """
 
     analysis: EventAnalysis
@@ -123,7 +128,8 @@ class EventObservation:
     loss_db: float | None
     spreading_max_db: float | None
     detections: np.ndarray
-    occupied: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    occupied: np.ndarray
+    edge: Wedge | None
 
     @property
     def t(self) -> float:
@@ -183,9 +189,8 @@ def observe_session(
             ):
                 perceived = perceive(grid, range_noise=cfg.range_noise)
                 perceived_at = session.pose_at(latest.t)
-            ob = _observe_event(session, an, perceived, latest, scans, cfg)
-        with stage(timer, "mapping"):
-            ob.occupied = grid.occupied_points(0.7)
+            occupied = grid.occupied_points(0.7)
+            ob = _observe_event(session, an, perceived, latest, scans, occupied, cfg)
         out.append(ob)
         if progress:
             progress(k + 1, len(analyses))
@@ -203,7 +208,9 @@ def _moved(before, now, cfg: ObserveConfig) -> bool:
     return step > cfg.remap_distance or turn > cfg.remap_angle
 
 
-def _observe_event(session, an: EventAnalysis, perceived, latest, scans, cfg: ObserveConfig):
+def _observe_event(
+    session, an: EventAnalysis, perceived, latest, scans, occupied, cfg: ObserveConfig
+) -> EventObservation:
     origin = array_centre(session, an.pose)
     walls, edges, pts = [], [], np.zeros((0, 2))
     if latest is not None:
@@ -257,11 +264,10 @@ def _observe_event(session, an: EventAnalysis, perceived, latest, scans, cfg: Ob
     else:
         kind = "los"
 
+    wedge = edges[diffraction.index].wedge(origin, walls) if edge else None
     loss = loss_mean = spread = None
     later = an.strongest_later()
     if kind == "nlos" and first is not None and later is not None:
-        from nlosloc.audio.spectra import diffraction_loss
-
         loss = diffraction_loss(first, later)
         loss_mean = diffraction_loss(first, later, mean=True)
         if edge:
@@ -282,6 +288,8 @@ def _observe_event(session, an: EventAnalysis, perceived, latest, scans, cfg: Ob
         loss_db=loss_mean,
         spreading_max_db=spread,
         detections=dets,
+        occupied=occupied,
+        edge=wedge,
     )
 
 
@@ -316,31 +324,3 @@ def _seen_in_direction(origin, first: Arrival | None, dets: np.ndarray, tol: flo
     v = dets - origin
     bearing = np.arctan2(v[:, 1], v[:, 0])
     return bool(np.any(np.abs(wrap_angle(bearing - first.azimuth_map)) <= tol))
-
-
-def edge_geometry(obs: EventObservation):
-    """The diffraction edge of an observation as the physics likelihood needs it, or None.
-
-    The direction into the solid comes from the wall the edge ends (a scan's
-    occluding edge) or from the map (a map edge); a map corner is a 3 pi / 2
-    wedge, a wall's free end is taken as a thin screen.
-    """
-    from nlosloc.likelihood.paper import shadow_side
-    from nlosloc.likelihood.physics import EdgeGeometry
-
-    d = obs.diffraction
-    if d is None or not d.matched:
-        return None
-    edge = obs.edges[d.index]
-    point = np.asarray(edge.point, dtype=float)
-    if hasattr(edge, "solid_direction"):
-        u = np.asarray(edge.solid_direction, dtype=float)
-        wedge = 1.5 * np.pi if getattr(edge, "is_corner", False) else 2 * np.pi
-    else:
-        seg = obs.walls[edge.segment] if edge.segment is not None else None
-        if seg is None:
-            return None
-        far = seg.p1 if np.hypot(*(seg.p0 - point)) < np.hypot(*(seg.p1 - point)) else seg.p0
-        u = (far - point) / max(np.hypot(*(far - point)), 1e-9)
-        wedge = 2 * np.pi
-    return EdgeGeometry(point, shadow_side(edge, obs.origin), u / np.hypot(*u), wedge)

@@ -25,7 +25,7 @@ from nlosloc.audio.arrivals import (
 )
 from nlosloc.audio.events import EventConfig, SoundEvent, detect_events
 from nlosloc.audio.spectra import diffraction_loss
-from nlosloc.geometry import wrap_angle
+from nlosloc.sim.geometry import wrap_angle
 from nlosloc.timing import stage
 
 

@@ -2,7 +2,7 @@
 
 The paper reads the NLOS angle off the diffraction loss with a polynomial fitted to
 Medwin's measured diffraction by wedges. We fit the same polynomial to the loss that
-our BTM model (:mod:`nlosloc.propagation.btm`) predicts for the geometry at hand,
+our BTM model (:mod:`nlosloc.sim.propagation.btm`) predicts for the geometry at hand,
 which is the same physics and agrees with the UTD table of the physics notes to
 0.05 dB.
 
@@ -10,13 +10,13 @@ Geometry
 --------
 A wedge of open angle θ_W (thin screen 2π, right-angled corner 3π/2), its edge
 along z; plan angles θ are measured from the reference face ``face0`` through the
-open region, as in :class:`nlosloc.propagation.btm.WedgeGeometry` and
-:class:`nlosloc.world.Edge`. The receiver (the robot's array) is on the lit side at
+open region, as in :class:`nlosloc.sim.propagation.btm.WedgeGeometry` and
+:class:`nlosloc.sim.world.Edge`. The receiver (the robot's array) is on the lit side at
 distance r_R from the edge and at the angle θ_R = ψ from ``face0`` (ψ, the
 ``receiver_angle``, is the angle between the receiver's line of sight to the edge
 and the face on its side). The shadow boundary is the continuation of the ray
 receiver -> edge, at θ = ψ + π. A source at NLOS angle α into the shadow
-(:func:`nlosloc.world.nlos_angle`, positive into the shadow) is at
+(:func:`nlosloc.sim.world.nlos_angle`, positive into the shadow) is at
 
     θ_S = θ_R + π + α,    0 <= α <= θ_W - π - ψ,
 
@@ -63,8 +63,7 @@ from numpy.polynomial import polynomial as npoly
 
 from nlosloc import __version__
 from nlosloc.errors import NlosError
-from nlosloc.propagation.btm import WedgeGeometry, btm_bin_integrals
-from nlosloc.world import Edge
+from nlosloc.sim.propagation.btm import WedgeGeometry, btm_bin_integrals
 
 __all__ = [
     "CALIBRATION_FORMAT",
@@ -72,7 +71,6 @@ __all__ = [
     "CalibrationError",
     "CalibrationSetup",
     "calibrate",
-    "calibrate_cli",
     "calibration_points",
     "default_calibration",
     "default_path",
@@ -240,18 +238,18 @@ class CalibrationSetup:
 
 
 def calibration_points(
-    edge: Edge, nlos_angle: float, *, r_receiver: float, r_source: float, receiver_angle: float
+    edge, nlos_angle: float, *, r_receiver: float, r_source: float, receiver_angle: float
 ):
     """Plan positions of the calibration's receiver and source about a world edge.
 
     Receiver at θ_R = ψ from ``edge.face0``, source at θ_S = ψ + π + α, both
     measured in the edge's open-region sense (``edge.orientation``), so that
-    ``nlosloc.world.nlos_angle(edge, receiver, source) == nlos_angle``.
+    ``nlosloc.sim.world.nlos_angle(edge, receiver, source) == nlos_angle``.
 
     Parameters
     ----------
-    edge : nlosloc.world.Edge
-        The diffracting edge.
+    edge : object with ``apex``, ``face0``, ``orientation``, ``wedge_angle``
+        The diffracting edge (e.g. :class:`nlosloc.sim.world.Edge`).
     nlos_angle : float
         α, radians, in ``[0, edge.wedge_angle - pi - receiver_angle]``.
     r_receiver, r_source : float
@@ -296,7 +294,7 @@ def _btm_spectra(setup: CalibrationSetup, nlos_angles: np.ndarray, step: float =
     """|H_btm(f)| (1/m) at ``setup.freqs()`` for each NLOS angle, ``(N, n_freq)``.
 
     The same bins and Fourier sum as
-    :func:`nlosloc.propagation.btm.btm_transfer_function` (``relative_to_onset``,
+    :func:`nlosloc.sim.propagation.btm.btm_transfer_function` (``relative_to_onset``,
     whose phase does not change the magnitude), with the Fourier kernel built once
     for all angles; ``tests/test_calibration.py`` checks the two agree.
     """
@@ -834,46 +832,6 @@ def calibrate(
         )
     losses = _loss_curve(setup, alphas)
     return fit_calibration(setup, alphas, losses, degree)
-
-
-def calibrate_cli(args: Mapping) -> Calibration:
-    """Run ``nlosloc calibrate`` from its parsed options, writing ``out`` if given.
-
-    Reads the keys ``wedge_angle_deg``, ``r_receiver``, ``r_source``, ``band``
-    (``[f_lo, f_hi]`` Hz), ``degree``, ``c``, ``receiver_angle_deg`` and ``out``
-    (file); a key that is missing or None takes :func:`calibrate`'s default.
-    Other keys (such as argparse's subcommand fields) are not read.
-
-    Parameters
-    ----------
-    args : Mapping
-        E.g. ``vars(namespace)``.
-
-    Returns
-    -------
-    Calibration
-    """
-    get = args.get
-    kwargs = {}
-    if get("wedge_angle_deg") is not None:
-        kwargs["wedge_angle"] = float(
-            np.deg2rad(_finite_number(get("wedge_angle_deg"), "--wedge-angle-deg"))
-        )
-    if get("receiver_angle_deg") is not None:
-        kwargs["receiver_angle"] = float(
-            np.deg2rad(_finite_number(get("receiver_angle_deg"), "--receiver-angle-deg"))
-        )
-    for key in ("r_receiver", "r_source", "c"):
-        if get(key) is not None:
-            kwargs[key] = _finite_number(get(key), f"--{key.replace('_', '-')}")
-    if get("band") is not None:
-        kwargs["band"] = tuple(_float_tuple(get("band"), "--band"))
-    if get("degree") is not None:
-        kwargs["degree"] = get("degree")
-    cal = calibrate(**kwargs)
-    if get("out") is not None:
-        cal.to_json(get("out"))
-    return cal
 
 
 def default_path() -> Path:

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from nlosloc.propagation.btm import WedgeGeometry, btm_transfer_function
+from nlosloc.sim.propagation.btm import WedgeGeometry, btm_transfer_function
 
 
 def table_axes(wedge_angle: float, theta_r: float):

@@ -8,22 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from nlosloc.geometry import cross2
 from nlosloc.likelihood.rays import log_ray
-
-
-def shadow_side(edge, origin) -> int:
-    """Which way, seen from ``origin``, the region hidden by ``edge`` lies: +1 CCW, -1 CW.
-
-    Works for a scan's OccludingEdge (whose ``side`` points to the beams that
-    pass the edge: the hidden region lies the other way, behind the surface)
-    and a map's MapEdge (the side of the line of sight on which its solid lies).
-    """
-    if hasattr(edge, "side"):
-        return -int(edge.side)
-    d = np.asarray(edge.point, float) - np.asarray(origin, float)
-    s = float(np.sign(cross2(d, np.asarray(edge.solid_direction, float))))
-    return int(s) if s != 0 else 1
 
 
 def diffraction_direction(origin, edge_point, side: int, nlos_angle: float) -> float:

@@ -44,6 +44,7 @@ from functools import lru_cache
 import numpy as np
 
 from nlosloc.likelihood.losstable import tabulated_loss
+from nlosloc.perception.wedge import Wedge
 
 
 @dataclass(frozen=True)
@@ -96,30 +97,7 @@ class PhysicsConfig:
     specular2_min_db: float = -6.0
 
 
-@dataclass(frozen=True)
-class EdgeGeometry:
-    """What the likelihood needs to know of the diffraction edge.
-
-    Attributes
-    ----------
-    point : (2,) array
-        Diffraction point, m.
-    side : int
-        +1 when the hidden region lies counter-clockwise of the line of sight.
-    solid_direction : (2,) array
-        Unit vector from the edge into the wall (along a thin wall; the bisector
-        of a corner).
-    wedge_angle : float
-        Open wedge angle, rad (2 pi for a wall's free end, 3 pi / 2 for a corner).
-    """
-
-    point: np.ndarray
-    side: int
-    solid_direction: np.ndarray
-    wedge_angle: float = 2 * np.pi
-
-
-def nlos_angle(edge: EdgeGeometry, b0: float, x, y):
+def nlos_angle(edge: Wedge, b0: float, x, y):
     """How far each point lies past the shadow boundary, about the edge, rad.
 
     ``b0`` is the bearing of the edge from the array (the boundary's
@@ -129,7 +107,7 @@ def nlos_angle(edge: EdgeGeometry, b0: float, x, y):
     return edge.side * ((np.arctan2(y - E[1], x - E[0]) - b0 + np.pi) % (2 * np.pi) - np.pi)
 
 
-def receiver_angle(origin, edge: EdgeGeometry) -> tuple[float, float]:
+def receiver_angle(origin, edge: Wedge) -> tuple[float, float]:
     """The array's angle about the edge from the far face, and the largest NLOS angle.
 
     Returns
@@ -183,7 +161,7 @@ def _band_mean_knife_loss(ratios: tuple):
     return grid, mean
 
 
-def _knife_edge_db(px, py, X, Y, edge: EdgeGeometry, freqs, c: float, mask):
+def _knife_edge_db(px, py, X, Y, edge: Wedge, freqs, c: float, mask):
     """How much the edge weakens a reflection whose last leg passes near it, dB (>= 0).
 
     The leg from the reflection point P to the cell x passes the edge E with a
@@ -405,7 +383,7 @@ def _wall_paths(w, A, E, X, Y, r_s, l_d, c, cfg, others=()):
     return out
 
 
-def wedge_hypotheses(edge: EdgeGeometry, origin) -> list[tuple[EdgeGeometry, float]]:
+def wedge_hypotheses(edge: Wedge, origin) -> list[tuple[Wedge, float]]:
     """What the edge may be, with prior weights, for the diffraction tables.
 
     A corner the map shows (3 pi / 2) is taken as it is. A wall's end seen
@@ -428,7 +406,7 @@ def wedge_hypotheses(edge: EdgeGeometry, origin) -> list[tuple[EdgeGeometry, flo
         if best is None or psi_h > best[0]:
             best = (psi_h, h)
     u = f + best[1]
-    corner = EdgeGeometry(edge.point, edge.side, u / np.hypot(*u), 1.5 * np.pi)
+    corner = edge.with_angle(1.5 * np.pi, u)
     return [(edge, 0.5), (corner, 0.5)]
 
 
@@ -520,7 +498,7 @@ def log_physics(
     xs,
     ys,
     origin,
-    edge: EdgeGeometry,
+    edge: Wedge,
     walls,
     first_onset: float,
     later,
@@ -539,7 +517,7 @@ def log_physics(
         Cell centres, m.
     origin : (2,) array
         Array centre, m.
-    edge : EdgeGeometry
+    edge : Wedge
     walls : list of Segment
         Perceived walls (``p0``, ``p1``, ``normal``, ``direction``, ``length``).
     first_onset : float

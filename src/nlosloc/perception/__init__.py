@@ -36,7 +36,6 @@ from nlosloc.perception.occupancy import (
 from nlosloc.perception.scan import (
     ScanPoints,
     beam_angles,
-    interpolate_pose,
     map_to_robot,
     pose_to_matrix,
     robot_to_map,
@@ -51,6 +50,7 @@ from nlosloc.perception.segments import (
     split_merge_thresholds,
 )
 from nlosloc.perception.visibility import detectable_mask, detectable_region
+from nlosloc.poses import interpolate_pose
 
 __all__ = [
     "Association",

@@ -17,6 +17,7 @@ import numpy as np
 from nlosloc.perception._validate import PerceptionError, as_positive
 from nlosloc.perception.scan import scan_points
 from nlosloc.perception.segments import Segment, breakpoint_distance, split_merge_thresholds
+from nlosloc.perception.wedge import Wedge
 
 
 @dataclass(frozen=True)
@@ -47,6 +48,23 @@ class OccludingEdge:
     depth_jump: float
     beam: int
     bearing: float
+
+    def wedge(self, origin, walls) -> Wedge | None:
+        """The edge seen from ``origin`` as a thin end, or None when it ends no segment.
+
+        The hidden region lies opposite ``side`` (behind the surface); the solid
+        runs from the edge to the far end of the segment it ends (``walls`` are
+        the segments ``segment`` indexes).
+        """
+        if self.segment is None:
+            return None
+        seg = walls[self.segment]
+        near0 = np.hypot(*(seg.p0 - self.point)) < np.hypot(*(seg.p1 - self.point))
+        far = seg.p1 if near0 else seg.p0
+        u = far - self.point
+        if not np.hypot(*u) > 0:
+            return None
+        return Wedge(self.point, -int(self.side), u, 2 * np.pi)
 
 
 def occluding_edges(

@@ -25,6 +25,7 @@ import numpy as np
 
 from nlosloc.perception._validate import PerceptionError, as_points, as_pose, as_positive, as_scan
 from nlosloc.perception.segments import Segment, fit_line
+from nlosloc.perception.wedge import Wedge, side_of_solid
 
 
 def logit(p) -> np.ndarray:
@@ -430,6 +431,16 @@ class MapEdge:
     def is_corner(self) -> bool:
         """True for a convex corner, False for a free-standing end."""
         return self.kind == "corner"
+
+    def wedge(self, origin, walls=None) -> Wedge:
+        """The edge seen from ``origin``: a 3 pi / 2 wedge at a corner, a thin end otherwise.
+
+        The hidden region lies on the side of the line of sight where the solid
+        is. ``walls`` is not needed (a map edge carries its solid direction).
+        """
+        side = side_of_solid(self.point, self.solid_direction, origin)
+        angle = 1.5 * np.pi if self.is_corner else 2 * np.pi
+        return Wedge(self.point, side, self.solid_direction, angle)
 
 
 @dataclass(frozen=True)

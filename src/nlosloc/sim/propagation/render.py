@@ -4,7 +4,7 @@ A specular path of amplitude A and delay tau becomes A k(n - tau fs), with
 k(x) = sinc(x) w(x / K) a Kaiser-windowed sinc of half-width K samples
 (cut-off at Nyquist, so an integer delay renders as a single sample). A
 diffraction path is first integrated over a fine grid (``oversample`` bins
-per sample, :func:`nlosloc.propagation.btm.btm_fine_response`) and each bin is
+per sample, :func:`nlosloc.sim.propagation.btm.btm_fine_response`) and each bin is
 then rendered with the same kernel, so both kinds share one band limit and
 sub-sample timing.
 """
@@ -18,8 +18,8 @@ import numpy as np
 from scipy.signal import upfirdn
 from scipy.special import i0
 
-from nlosloc.propagation.btm import btm_fine_response
-from nlosloc.propagation.paths import Path
+from nlosloc.sim.propagation.btm import btm_fine_response
+from nlosloc.sim.propagation.paths import Path
 
 
 @dataclass(frozen=True)

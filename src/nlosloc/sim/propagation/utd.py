@@ -5,7 +5,7 @@ edge in a perfectly conducting surface", Proc. IEEE 62(11), 1974, 1448–1461,
 with the acoustic hard (rigid, Neumann) boundary taking the "+" sign between the
 incident-image and reflected-image terms. Time convention e^{+j w t}, so a
 propagation delay is e^{-j k r}: the same as
-:func:`nlosloc.propagation.btm.btm_transfer_function`, whose transfer function is
+:func:`nlosloc.sim.propagation.btm.btm_transfer_function`, whose transfer function is
 H(f) = integral of h(t) e^{-j 2 pi f t} dt.
 
 Geometry: the edge is along z; angles are measured from one wedge face
@@ -152,7 +152,7 @@ def utd_transfer_function(
     with the incident field normalised to e^{-j k r} / r, s' the source-to-edge and
     s the edge-to-receiver distance along the diffracted ray (the path through the
     stationary point on the edge), L = s s' sin^2(beta0) / (s + s'). Comparable with
-    :func:`nlosloc.propagation.btm.btm_transfer_function` (same time convention
+    :func:`nlosloc.sim.propagation.btm.btm_transfer_function` (same time convention
     and normalisation).
 
     Parameters

@@ -1,7 +1,7 @@
-"""Summaries, tables and plots of the benchmark suites (:mod:`nlosloc.suites`).
+"""Summaries, tables and plots of the benchmark suites (:mod:`nlosloc.bench.suites`).
 
 Everything here is a pure function of the case results that
-:func:`nlosloc.suites.run_case` returns, so a summary can be recomputed from
+:func:`nlosloc.bench.suites.run_case` returns, so a summary can be recomputed from
 a saved JSON file.
 """
 
@@ -85,7 +85,7 @@ def summarize(
     Parameters
     ----------
     results : list of dict
-        What :func:`nlosloc.suites.run_case` returned for each case.
+        What :func:`nlosloc.bench.suites.run_case` returned for each case.
     angle_bins, snr_bins : sequences of float
         Bin edges of the NLOS angle (deg) and first-arrival SNR (dB).
 

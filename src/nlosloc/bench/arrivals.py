@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from nlosloc.geometry import wrap_angle
+from nlosloc.sim.geometry import wrap_angle
 
 
 @dataclass(frozen=True)
@@ -46,7 +46,7 @@ def score_arrivals(sim, analyses, n_first: int = 2) -> list[ArrivalScore]:
 
     Parameters
     ----------
-    sim : nlosloc.simulate.Simulation
+    sim : nlosloc.sim.simulate.Simulation
     analyses : list of nlosloc.audio.frontend.EventAnalysis
     n_first : int
 

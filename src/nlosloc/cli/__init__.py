@@ -187,7 +187,7 @@ def main(argv=None) -> int:
 
 
 def _cmd_scenes() -> int:
-    from nlosloc.scene import builtin_scene_names, describe_builtin
+    from nlosloc.sim.scene import builtin_scene_names, describe_builtin
 
     for name in builtin_scene_names():
         print(f"{name:10s} {describe_builtin(name)}")
@@ -197,11 +197,11 @@ def _cmd_scenes() -> int:
 def _simulate_to(scene_spec: str, out: Path, plot: bool, seed=None, quiet=False):
     import dataclasses
 
+    from nlosloc.bench.catalog import resolve_scene
     from nlosloc.io import write_session
-    from nlosloc.scene import load_scene
-    from nlosloc.simulate import simulate, truth_paths_jsonl
+    from nlosloc.sim.simulate import simulate, truth_paths_jsonl
 
-    scene = load_scene(scene_spec)
+    scene = resolve_scene(scene_spec)
     if seed is not None:
         if seed < 0:
             raise NlosError(f"--seed: expected a non-negative integer, got {seed}")
@@ -210,7 +210,7 @@ def _simulate_to(scene_spec: str, out: Path, plot: bool, seed=None, quiet=False)
     write_session(sim.session, out, extra_files={"truth_paths.jsonl": truth_paths_jsonl(sim)})
     fig = None
     if plot:
-        from nlosloc.plot import save_simulation_figure
+        from nlosloc.viz import save_simulation_figure
 
         fig = save_simulation_figure(sim, out / "scene.png")
     if not quiet:
@@ -248,8 +248,8 @@ def _cmd_demo(args) -> int:
     from rich.table import Table
 
     from nlosloc.localize import LocalizeConfig, errors_against_truth, localize
-    from nlosloc.plot import save_localization_figures
-    from nlosloc.world import nlos_angle
+    from nlosloc.sim.world import nlos_angle
+    from nlosloc.viz import save_localization_figures
 
     positions = _parse_positions(args.positions)
     console = Console(width=max(Console().width, 120))
@@ -337,7 +337,7 @@ def _cmd_localize(args) -> int:
         )
         print(f"wrote {args.belief}")
     if args.plot is not None:
-        from nlosloc.plot import save_localization_figures
+        from nlosloc.viz import save_localization_figures
 
         paths = save_localization_figures(res, args.plot, truth=session.truth)
         print(f"wrote {len(paths)} figures to {args.plot}/")
@@ -440,7 +440,7 @@ def _cmd_inspect(args) -> int:
         args.json.write_text(json.dumps({"session": str(args.session), "events": rows}, indent=2))
         console.print(f"wrote {args.json}")
     if args.out:
-        from nlosloc.plot import save_inspection_figure
+        from nlosloc.viz import save_inspection_figure
 
         args.out.mkdir(parents=True, exist_ok=True)
         truth = session.truth
@@ -459,10 +459,11 @@ def _cmd_bench(args) -> int:
     from rich.console import Console
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TimeElapsedColumn
 
-    from nlosloc import bench, benchrun
-    from nlosloc.benchreport import markdown_table, plot_suites
-    from nlosloc.parallel import JobError
-    from nlosloc.suites import suite_names
+    from nlosloc.bench import frontend as bench
+    from nlosloc.bench import run as benchrun
+    from nlosloc.bench.parallel import JobError
+    from nlosloc.bench.report import markdown_table, plot_suites
+    from nlosloc.bench.suites import suite_names
 
     parts_all = ("suites", "speed", "crosscheck", "simulate", "frontend", "doa")
     if args.repeat < 1:

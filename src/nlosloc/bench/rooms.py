@@ -22,7 +22,7 @@ and standard deviation: clicker +0.2 and 0.6 dB, ricker 0.0 and 0.4, gabor
 
 The layout and what was drawn (:func:`room_info`) need no validation; the
 scene (:func:`room_scene`) goes through
-:func:`~nlosloc.scene.scene_from_dict` like a TOML scene, with source file
+:func:`~nlosloc.sim.scene.scene_from_dict` like a TOML scene, with source file
 ``rooms:K``.
 
 The layout is built in a canonical frame (occluder rising from the wall
@@ -45,13 +45,13 @@ from nlosloc.audio.arrivals import (
 )
 from nlosloc.audio.frontend import centroid_from_psd, windows_for_band
 from nlosloc.errors import SceneError
-from nlosloc.geometry import cross2, point_segment_distance
-from nlosloc.propagation.paths import PathConfig, find_paths
-from nlosloc.propagation.render import RenderConfig, render_paths
-from nlosloc.scene import CameraConfig, Scene, Trajectory, Wall, mic_positions, scene_from_dict
-from nlosloc.signals import clicker_pulse, gabor_pulse, ricker_pulse
-from nlosloc.simulate import detectable
-from nlosloc.world import World, build_world, nlos_angle
+from nlosloc.sim.geometry import cross2, point_segment_distance
+from nlosloc.sim.propagation.paths import PathConfig, find_paths
+from nlosloc.sim.propagation.render import RenderConfig, render_paths
+from nlosloc.sim.scene import CameraConfig, Scene, Trajectory, Wall, mic_positions, scene_from_dict
+from nlosloc.sim.signals import clicker_pulse, gabor_pulse, ricker_pulse
+from nlosloc.sim.simulate import detectable
+from nlosloc.sim.world import World, build_world, nlos_angle
 
 
 @dataclass(frozen=True)
@@ -139,7 +139,7 @@ class _Layout:
     Attributes
     ----------
     data : dict
-        Scene table for :func:`~nlosloc.scene.scene_from_dict` (without noise).
+        Scene table for :func:`~nlosloc.sim.scene.scene_from_dict` (without noise).
     meta : dict
         What was drawn, for the side record.
     world : World
@@ -193,7 +193,7 @@ def room_scene(index: int, seed: int = 0, cfg: RoomConfig | None = None) -> Scen
     Returns
     -------
     Scene
-        Validated by :func:`~nlosloc.scene.scene_from_dict`, its source file
+        Validated by :func:`~nlosloc.sim.scene.scene_from_dict`, its source file
         the spec (``rooms:K`` or ``rooms:K@SEED``).
     """
     return room(index, seed, cfg)[0]
@@ -433,7 +433,7 @@ def _scene_table(walls: list, session: dict, target) -> dict:
 
 
 def _world(walls: list) -> World:
-    """Faces and edges of scene wall tables (as :meth:`nlosloc.scene.Scene.world`)."""
+    """Faces and edges of scene wall tables (as :meth:`nlosloc.sim.scene.Scene.world`)."""
     outlines = [
         Wall(d["name"], np.asarray(d["points"], float), d["thickness"], d["reflection"]).outline()
         for d in walls

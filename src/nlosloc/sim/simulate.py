@@ -15,13 +15,13 @@ import numpy as np
 import soundfile as sf
 
 from nlosloc.errors import SceneError
-from nlosloc.geometry import ray_cast, wrap_angle
 from nlosloc.io import Scan, Session
-from nlosloc.propagation.paths import Path, find_paths
-from nlosloc.propagation.render import render_paths
-from nlosloc.scene import Scene, mic_positions
-from nlosloc.signals import clicker_pulse, gabor_pulse, ricker_pulse
-from nlosloc.world import World
+from nlosloc.sim.geometry import ray_cast, wrap_angle
+from nlosloc.sim.propagation.paths import Path, find_paths
+from nlosloc.sim.propagation.render import render_paths
+from nlosloc.sim.scene import Scene, mic_positions
+from nlosloc.sim.signals import clicker_pulse, gabor_pulse, ricker_pulse
+from nlosloc.sim.world import World
 
 
 @dataclass

@@ -25,10 +25,10 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment, minimize_scalar
 from scipy.signal import firwin2
 
-from nlosloc.geometry import GeometryError, as_points, point_in_polygon
-from nlosloc.propagation.paths import PathConfig, find_paths
-from nlosloc.propagation.render import RenderConfig, render_paths
-from nlosloc.world import build_world
+from nlosloc.sim.geometry import GeometryError, as_points, point_in_polygon
+from nlosloc.sim.propagation.paths import PathConfig, find_paths
+from nlosloc.sim.propagation.render import RenderConfig, render_paths
+from nlosloc.sim.world import build_world
 
 
 def room_corners(room: str) -> np.ndarray:

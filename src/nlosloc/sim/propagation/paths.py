@@ -11,7 +11,7 @@ Kinds of path (each leg checked against every face for occlusion):
 - ``reflection``: specular image sources up to a given order, each
   reflection point inside its face, amplitude prod(R_f)/R;
 - ``diffraction``: first-order edge diffraction at every exposed convex edge
-  (rendered with BTM, see :mod:`nlosloc.propagation.btm`);
+  (rendered with BTM, see :mod:`nlosloc.sim.propagation.btm`);
 - ``reflection-diffraction`` and ``diffraction-reflection``: a wall then an
   edge, or an edge then a wall (total order 2).
 """
@@ -22,9 +22,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from nlosloc.geometry import cross2, mirror_point
-from nlosloc.propagation.btm import WedgeGeometry
-from nlosloc.world import Edge, World
+from nlosloc.sim.geometry import cross2, mirror_point
+from nlosloc.sim.propagation.btm import WedgeGeometry
+from nlosloc.sim.world import Edge, World
 
 
 @dataclass(frozen=True)

@@ -29,7 +29,7 @@ def plot_scene(sim, ax=None, event: int = 0, max_paths: int = 8):
 
     Parameters
     ----------
-    sim : nlosloc.simulate.Simulation
+    sim : nlosloc.sim.simulate.Simulation
     ax : matplotlib axes, optional
     event : int
         Whose paths (to the array centre) are drawn.
@@ -109,7 +109,7 @@ def plot_signals(sim, ax=None, event: int = 0, channels=None, window: float = 0.
 
     Parameters
     ----------
-    sim : nlosloc.simulate.Simulation
+    sim : nlosloc.sim.simulate.Simulation
     ax : matplotlib axes, optional
     event : int
     channels : list of int, optional

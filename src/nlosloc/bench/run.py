@@ -2,12 +2,12 @@
 
 * :func:`bench_suites` runs every case of the chosen suites (each simulated
   once, every method on the same session), in parallel with ``jobs`` or on a
-  Dask cluster, and summarises them (:mod:`nlosloc.benchreport`);
+  Dask cluster, and summarises them (:mod:`nlosloc.bench.report`);
 * :func:`bench_speed` times every stage per sound event and per camera frame
   on one session, as the grid grows (8 to 24 m at 5 cm) and as the array
   grows (4 to 16 microphones), with the peak memory of each run;
 * :func:`bench_crosscheck` compares our image sources with pyroomacoustics'
-  (:mod:`nlosloc.crosscheck`).
+  (:mod:`nlosloc.bench.crosscheck`).
 
 Run on one core (``taskset -c 0 nlosloc bench ...``) for the times that the
 speed targets refer to.
@@ -21,7 +21,7 @@ import tracemalloc
 
 import numpy as np
 
-from nlosloc.benchreport import (
+from nlosloc.bench.report import (
     ACCURACY_COLUMNS,
     DOA_COLUMNS,
     TIMING_COLUMNS,
@@ -40,7 +40,7 @@ def bench_suites(suites, quick: bool = False, jobs: int = 1, dask=None, progress
     Parameters
     ----------
     suites : sequence of str
-        Suite names (:func:`nlosloc.suites.suite_names`).
+        Suite names (:func:`nlosloc.bench.suites.suite_names`).
     quick : bool
         A small subset of each suite.
     jobs : int
@@ -55,8 +55,8 @@ def bench_suites(suites, quick: bool = False, jobs: int = 1, dask=None, progress
     dict
         ``results`` (one per case, in order) and ``summary``.
     """
-    from nlosloc.parallel import run_map
-    from nlosloc.suites import run_case, suite_cases
+    from nlosloc.bench.parallel import run_map
+    from nlosloc.bench.suites import run_case, suite_cases
 
     cases = [c for s in suites for c in suite_cases(s, quick)]
     results = run_map(run_case, cases, jobs=jobs, dask=dask, progress=progress)
@@ -115,12 +115,12 @@ def bench_speed(
     first run fills the caches so that the times are those of a running
     localizer.
     """
-    from nlosloc.bench import ring_array
+    from nlosloc.bench.catalog import resolve_scene
+    from nlosloc.bench.frontend import ring_array
     from nlosloc.localize import LocalizeConfig, localize
-    from nlosloc.scene import load_scene
-    from nlosloc.simulate import simulate
+    from nlosloc.sim.simulate import simulate
 
-    scene = load_scene(spec)
+    scene = resolve_scene(spec)
     session = simulate(scene).session
     localize(session, LocalizeConfig(max_extent=extents[0]))  # warm the caches
     total = len(extents) + len(mics)
@@ -145,7 +145,7 @@ def bench_speed(
 
 def bench_crosscheck(orders=(2, 3, 4), progress=None) -> list[dict]:
     """Our image sources and renderer against pyroomacoustics' ISM (shoebox and polygon)."""
-    from nlosloc.crosscheck import crosscheck_ism
+    from nlosloc.bench.crosscheck import crosscheck_ism
 
     jobs = [(room, k) for room in ("shoebox", "polygon") for k in orders]
     out = []

@@ -17,10 +17,10 @@ from pathlib import Path
 import numpy as np
 
 from nlosloc.errors import SceneError
-from nlosloc.geometry import offset_polyline
-from nlosloc.propagation.paths import PathConfig
-from nlosloc.propagation.render import RenderConfig
-from nlosloc.world import World, build_world
+from nlosloc.sim.geometry import offset_polyline
+from nlosloc.sim.propagation.paths import PathConfig
+from nlosloc.sim.propagation.render import RenderConfig
+from nlosloc.sim.world import World, build_world
 
 
 @dataclass(frozen=True)
@@ -345,7 +345,7 @@ class _Table:
 
 def builtin_scene_names() -> list[str]:
     """Names of the built-in scenes, sorted."""
-    pkg = resources.files("nlosloc") / "scenes"
+    pkg = resources.files("nlosloc.sim") / "scenes"
     return sorted(p.name[:-5] for p in pkg.iterdir() if p.name.endswith(".toml"))
 
 
@@ -356,7 +356,7 @@ def builtin_scene_text(name: str) -> str:
             f"unknown scene {name!r}: expected a TOML file or one of "
             f"{', '.join(builtin_scene_names())}"
         )
-    return (resources.files("nlosloc") / "scenes" / f"{name}.toml").read_text()
+    return (resources.files("nlosloc.sim") / "scenes" / f"{name}.toml").read_text()
 
 
 def describe_builtin(name: str) -> str:
@@ -372,18 +372,14 @@ def load_scene(spec: str | Path) -> Scene:
     ----------
     spec : str or Path
         A TOML file, a built-in scene name, ``NAME:K`` to place the target
-        at numbered position K of the scene, or ``rooms:K[@SEED]`` for a
-        procedurally generated room (:mod:`nlosloc.rooms`).
+        at numbered position K of the scene (the bench's generated rooms are
+        resolved by :func:`nlosloc.bench.catalog.resolve_scene`).
 
     Returns
     -------
     Scene
     """
     spec = str(spec)
-    if spec.startswith("rooms:") and not Path(spec).exists():
-        from nlosloc.rooms import room_from_spec
-
-        return room_from_spec(spec)
     position = None
     base_dir = Path.cwd()
     p = Path(spec)
@@ -407,7 +403,7 @@ def load_scene(spec: str | Path) -> Scene:
                 position = int(pos)
             except ValueError:
                 raise SceneError(f"{spec}: expected NAME:K with K a position number") from None
-        base_dir = Path(str(resources.files("nlosloc") / "scenes"))
+        base_dir = Path(str(resources.files("nlosloc.sim") / "scenes"))
     return scene_from_dict(data, file, base_dir=base_dir, position=position)
 
 

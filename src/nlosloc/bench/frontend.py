@@ -2,7 +2,7 @@
 
 For now: the simulator, on the built-in ``chamber`` session, and how its time
 grows with the reflection order and the number of microphones. Times are the
-best of ``repeat`` runs of the whole :func:`nlosloc.simulate.simulate` call
+best of ``repeat`` runs of the whole :func:`nlosloc.sim.simulate.simulate` call
 (path finding, BTM, rendering, convolution, noise, scans), on one core.
 """
 
@@ -14,8 +14,9 @@ import time
 
 import numpy as np
 
-from nlosloc.scene import Scene, load_scene
-from nlosloc.simulate import simulate
+from nlosloc.bench.catalog import resolve_scene
+from nlosloc.sim.scene import Scene
+from nlosloc.sim.simulate import simulate
 
 
 def ring_array(n: int, radius: float = 0.10, height: float = 1.0) -> np.ndarray:
@@ -74,7 +75,7 @@ def bench_simulate(
         ``{"baseline": {...}, "by_order": [...], "by_mics": [...], "cpu": str}``
         with times in seconds.
     """
-    scene = load_scene(scene_spec)
+    scene = resolve_scene(scene_spec)
     total = 1 + len(orders) + len(mic_counts)
     done = 0
 
@@ -121,7 +122,7 @@ def scene_at_snr(spec: str, snr_db: float, seed: int = 0) -> Scene:
     """
     from nlosloc.audio.frontend import analyse_audio
 
-    scene = load_scene(spec)
+    scene = resolve_scene(spec)
     quiet = dataclasses.replace(scene, noise_rms=1e-5, seed=seed)
     an = analyse_audio(simulate(quiet).session)
     snr0 = float(np.median([e.arrivals[0].snr_db for e in an if e.arrivals]))
@@ -131,7 +132,7 @@ def scene_at_snr(spec: str, snr_db: float, seed: int = 0) -> Scene:
 def _scene(spec: str, snr: float | None, seed: int) -> Scene:
     """The scene with a seed, and with its noise set for ``snr`` (dB) unless None."""
     if snr is None:
-        return dataclasses.replace(load_scene(spec), seed=seed)
+        return dataclasses.replace(resolve_scene(spec), seed=seed)
     return scene_at_snr(spec, snr, seed)
 
 
@@ -161,9 +162,9 @@ def bench_doa(
         One row per (method, window, snr): ``rms_deg``, ``max_deg``, ``median_ms``, ``n``.
     """
     from nlosloc.audio.beamform import SrpPhat
-    from nlosloc.audio.evaluate import score_arrivals
     from nlosloc.audio.frontend import analyse_audio
-    from nlosloc.audio.peers import PraDirectionFinder
+    from nlosloc.bench.arrivals import score_arrivals
+    from nlosloc.bench.peers import PraDirectionFinder
 
     rows: dict = {}
     jobs = [(k, snr, seed) for k in positions for snr in snrs for seed in seeds]
@@ -238,9 +239,9 @@ def bench_frontend(positions=range(1, 10), snrs=(None, 20.0, 10.0), seeds=(0, 1)
         own SNR, band and 1 ms window, the published NLOS test's accuracy and the
         front end's time per event (ms).
     """
-    from nlosloc.audio.bounds import crb_azimuth_uca
-    from nlosloc.audio.evaluate import score_arrivals, summarize
     from nlosloc.audio.frontend import FrontEndConfig, analyse_audio
+    from nlosloc.bench.arrivals import score_arrivals, summarize
+    from nlosloc.bench.bounds import crb_azimuth_uca
 
     cfg = FrontEndConfig()
     out = []
@@ -299,7 +300,7 @@ def tables(part: str, res) -> list:
     -------
     list of (title, columns, rows)
         Cells as strings (see :func:`rich_table` and
-        :func:`nlosloc.benchreport.markdown_table`).
+        :func:`nlosloc.bench.report.markdown_table`).
     """
 
     def table(title, cols, rows):

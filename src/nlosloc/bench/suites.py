@@ -15,7 +15,7 @@ Suites (:func:`suite_cases`):
   in the other arm;
 * ``noisy``: the chamber positions with the noise 10 dB higher;
 * ``los``: targets in plain view (the ``los`` scene moved about, and chamber 1);
-* ``rooms``: procedurally generated rooms (:mod:`nlosloc.rooms`).
+* ``rooms``: procedurally generated rooms (:mod:`nlosloc.bench.rooms`).
 """
 
 from __future__ import annotations
@@ -26,8 +26,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from nlosloc.scene import Event, Scene, load_scene
-from nlosloc.simulate import simulate
+from nlosloc.bench.catalog import resolve_scene
+from nlosloc.sim.scene import Event, Scene
+from nlosloc.sim.simulate import simulate
 
 
 @dataclass(frozen=True)
@@ -38,7 +39,7 @@ class Case:
     ----------
     suite : str
     spec : str
-        Scene spec for :func:`nlosloc.scene.load_scene` (``chamber:4``, ``rooms:12``...).
+        Scene spec for :func:`nlosloc.bench.catalog.resolve_scene` (``chamber:4``, ``rooms:12``...).
     seed : int
         Seed of the noise, detections and SLAM errors.
     target : tuple of float or None
@@ -96,7 +97,7 @@ def suite_cases(name: str, quick: bool = False) -> list[Case]:
 
 def case_scene(case: Case) -> Scene:
     """The scene of a case, with its seed and variation applied."""
-    scene = dataclasses.replace(load_scene(case.spec), seed=case.seed)
+    scene = dataclasses.replace(resolve_scene(case.spec), seed=case.seed)
     if case.target is not None:
         xy = np.asarray(case.target, float)
         events = [Event(e.t, np.array([xy[0], xy[1], e.position[2]])) for e in scene.events]
@@ -149,9 +150,9 @@ def _doa_rows(sim, analyses, window: float = 2e-3) -> list[dict]:
     Ours is the front end's refined direction; the peers (pyroomacoustics SRP
     and NormMUSIC) get ``window`` s from 4 samples before our onset.
     """
-    from nlosloc.audio.bounds import crb_azimuth_uca
-    from nlosloc.audio.evaluate import score_arrivals
-    from nlosloc.audio.peers import PraDirectionFinder
+    from nlosloc.bench.arrivals import score_arrivals
+    from nlosloc.bench.bounds import crb_azimuth_uca
+    from nlosloc.bench.peers import PraDirectionFinder
 
     s = sim.session
     fs, c = s.sample_rate, s.speed_of_sound

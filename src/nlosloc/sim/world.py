@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from nlosloc.geometry import (
+from nlosloc.sim.geometry import (
     cross2,
     point_in_polygon,
     point_segment_distance,

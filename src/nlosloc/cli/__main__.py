@@ -1,0 +1,5 @@
+"""``python -m nlosloc.cli``."""
+
+from nlosloc.cli import main
+
+raise SystemExit(main())
