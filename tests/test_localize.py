@@ -183,18 +183,18 @@ def test_regrid_gives_new_ground_the_typical_belief():
 def test_corner_weight_follows_the_evidence_and_stays_open():
     import numpy as np
 
-    from nlosloc.localize import LocalizeConfig, _corner_weight
+    from nlosloc.likelihood.models import PhysicsModel
 
-    cfg = LocalizeConfig()
+    model = PhysicsModel()
     prior = np.zeros((4, 4))
     prior[1, 1] = 1.0
-    thin, corner = round(2 * np.pi, 6), round(1.5 * np.pi, 6)
-    same = {thin: np.full((4, 4), 0.5), corner: np.full((4, 4), 0.5)}
-    assert _corner_weight(0.3, same, prior, cfg) == pytest.approx(0.3)
+    w = model.corner_weight
+    same = {"thin": np.full((4, 4), 0.5), "corner": np.full((4, 4), 0.5)}
+    assert w(0.3, same, prior) == pytest.approx(0.3)
     # where the belief is, the corner explains the event 4 times better: odds x 4
-    better = {thin: np.full((4, 4), 0.2), corner: np.full((4, 4), 0.8)}
-    assert _corner_weight(0.5, better, prior, cfg) == pytest.approx(0.8, abs=1e-3)
+    better = {"thin": np.full((4, 4), 0.2), "corner": np.full((4, 4), 0.8)}
+    assert w(0.5, better, prior) == pytest.approx(0.8, abs=1e-3)
     # the belief sits where a corner would leave no room for the target: down to the floor
-    none = {thin: np.full((4, 4), 1.0), corner: np.zeros((4, 4))}
-    assert _corner_weight(0.5, none, prior, cfg) == pytest.approx(0.05)
-    assert _corner_weight(0.5, {thin: none[corner], corner: none[thin]}, prior, cfg) == 0.95
+    none = {"thin": np.full((4, 4), 1.0), "corner": np.zeros((4, 4))}
+    assert w(0.5, none, prior) == pytest.approx(0.05)
+    assert w(0.5, {"thin": none["corner"], "corner": none["thin"]}, prior) == 0.95

@@ -16,9 +16,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from nlosloc.errors import NlosError
-from nlosloc.filter import Grid, GridFilter, regrid, resample_nearest
-from nlosloc.likelihood.paper import log_diffraction, log_direct, log_reflection
-from nlosloc.likelihood.physics import PhysicsConfig, log_physics
+from nlosloc.filter import Grid, GridFilter, mean_cov, regrid, resample_nearest
+from nlosloc.io import Scan
+from nlosloc.likelihood.models import AuditoryModel, DirectModel, PaperModel, PhysicsModel
+from nlosloc.likelihood.physics import PhysicsConfig
 from nlosloc.likelihood.visual import log_camera
 from nlosloc.observe import EventObservation, ObserveConfig, observe_session
 from nlosloc.timing import stage
@@ -55,8 +56,8 @@ class LocalizeConfig:
         Direction uncertainty of the mirrored reflection ray, rad.
     sigma_diffraction : float
         Least direction uncertainty of the diffraction ray (paper method), rad.
-    range_scale : float
-        Half-normal range prior along rays, m.
+    ray_range_scale : float
+        Half-normal range prior along the direct, diffracted and reflected rays, m.
     detection_sigma : float
         Standard deviation of a camera detection, m.
     p_detect : float
@@ -73,7 +74,7 @@ class LocalizeConfig:
     sigma_direct: float = np.deg2rad(2.0)
     sigma_reflection: float = np.deg2rad(3.0)
     sigma_diffraction: float = np.deg2rad(6.0)
-    range_scale: float = 5.0
+    ray_range_scale: float = 5.0
     detection_sigma: float = 0.1
     p_detect: float = 0.9
     observe: ObserveConfig = field(default_factory=ObserveConfig)
@@ -234,95 +235,200 @@ def free_of(occupied: np.ndarray, grid: Grid) -> np.ndarray:
     return mask
 
 
-def _corner_weight(w: float, each: dict, prior: np.ndarray, cfg: LocalizeConfig) -> float:
-    """The corner hypothesis' weight after an event: Bayes' rule on each one's evidence.
+def auditory_model(
+    cfg: LocalizeConfig, speed_of_sound: float, calibration=None
+) -> AuditoryModel | None:
+    """The auditory model of ``cfg.method`` (None for ``visual-only``).
 
-    The evidence of a hypothesis is the prior belief's mean of its likelihood
-    (with the floor); the weight is kept within [0.05, 0.95], so that an early
-    event cannot settle what the edge is for good.
+    ``calibration`` is the paper method's loss-to-angle map (default: the
+    built-in one, :func:`nlosloc.likelihood.calibration.default_calibration`).
     """
-    floor = cfg.physics.floor
-    ev = {k: float((prior * (floor + (1.0 - floor) * v)).sum()) for k, v in each.items()}
-    thin, corner = ev[round(2 * np.pi, 6)], ev[round(1.5 * np.pi, 6)]
-    den = w * corner + (1.0 - w) * thin
-    return float(np.clip(w * corner / den, 0.05, 0.95)) if den > 0 else w
+    if cfg.method == "visual-only":
+        return None
+    if cfg.method == "direct-only":
+        return DirectModel(cfg.sigma_direct, cfg.ray_range_scale)
+    if cfg.method == "paper":
+        if calibration is None:
+            from nlosloc.likelihood.calibration import default_calibration
+
+            calibration = default_calibration()
+        return PaperModel(
+            calibration,
+            cfg.sigma_direct,
+            cfg.sigma_reflection,
+            cfg.sigma_diffraction,
+            cfg.ray_range_scale,
+        )
+    return PhysicsModel(cfg.physics, speed_of_sound, cfg.sigma_direct, cfg.ray_range_scale)
 
 
-def auditory_log_likelihood(
-    obs: EventObservation,
-    grid: Grid,
-    calibration,
-    c: float,
-    cfg: LocalizeConfig,
-    corner_weight: float = 0.5,
-    parts: list | None = None,
-) -> np.ndarray | None:
-    """The event's auditory log-likelihood over the grid (eq. 9 or the physics model).
+def sensor_items(session, observations, camera: bool = True) -> list[Scan | EventObservation]:
+    """The session's camera frames (with detections) and observed sound events, in time order.
 
-    Returns None when the event gives nothing to locate with (no arrival; an
-    NLOS event whose edge was not perceived). For the physics model,
-    ``corner_weight`` is the weight of the corner hypothesis of an edge seen
-    from one side, and the likelihood under each hypothesis alone is appended
-    to ``parts`` (a dict, see :func:`nlosloc.likelihood.physics.log_physics`).
+    A frame and an event at the same time: the frame first. ``camera=False``
+    leaves the frames out.
     """
-    an = obs.analysis
-    if an.first is None:
-        return None
-    xs, ys = grid.xs, grid.ys
-    if obs.kind == "los" or cfg.method == "direct-only":
-        return log_direct(
-            xs, ys, obs.origin, an.first.azimuth_map, cfg.sigma_direct, cfg.range_scale
-        )
-    edge = obs.edge
-    if edge is None:
-        return None
-    if cfg.method == "physics":
-        first = max(an.first.peak, 1e-30)
-        later = [
-            (a.onset, a.azimuth_map, 20 * np.log10(max(a.peak, 1e-30) / first))
-            for a in an.arrivals[1:]
-        ]
-        loglik, each = log_physics(
-            xs,
-            ys,
-            obs.origin,
-            edge,
-            obs.walls,
-            an.first.onset,
-            later,
-            obs.loss_db,
-            an.band,
-            c,
-            cfg.physics,
-            corner_weight=corner_weight,
-            parts=True,
-        )
-        if parts is not None:
-            parts.append(each)
-        return loglik
-    # the published method: eq. 9 = diffraction (eqs. 5-6) x reflection (eqs. 7-8)
-    total = np.zeros(grid.shape)
-    if obs.loss_db is not None:
-        nlos = float(calibration.angle(obs.loss_db))
-        sigma = max(cfg.sigma_diffraction, float(calibration.angle_std(obs.loss_db, 3.0)))
-        total += log_diffraction(
-            xs, ys, obs.origin, edge.point, edge.side, nlos, sigma, cfg.range_scale
-        )
-    later = an.strongest_later()
-    if later is not None:
-        i = an.arrivals.index(later) - 1
-        r = obs.reflections[i]
-        if r.matched:
-            total += log_reflection(
-                xs,
-                ys,
-                obs.origin,
-                r.point,
-                r.wall_orientation,
-                cfg.sigma_reflection,
-                cfg.range_scale,
+    items: list[Scan | EventObservation] = [
+        s for s in session.scans if camera and s.detections is not None
+    ]
+    items += list(observations)
+    return sorted(items, key=lambda it: (it.t, isinstance(it, EventObservation)))
+
+
+class Localizer:
+    """The per-item step of the localizer: a camera frame or a sound event in, an estimate out.
+
+    Holds the grid (which grows with what the robot saw), the filter, the map's
+    free space and the auditory model's state; :meth:`step` does the paper's
+    per-event work (Fig. 2), :func:`localize` is a loop over it.
+
+    Parameters
+    ----------
+    session : nlosloc.io.Session
+        The robot's poses and scans (for the grid, the pose of each frame and
+        the camera's range); its audio is not read here (the events come in
+        observed, :func:`nlosloc.observe.observe_session`).
+    cfg : LocalizeConfig, optional
+    calibration : Calibration, optional
+        The paper method's loss-to-angle map.
+    keep_beliefs : bool
+        Keep each event's prior, likelihood and posterior (for figures).
+    timer : nlosloc.timing.StageTimer, optional
+    """
+
+    def __init__(
+        self,
+        session,
+        cfg: LocalizeConfig | None = None,
+        calibration=None,
+        keep_beliefs: bool = False,
+        timer=None,
+    ):
+        self.session = session
+        self.cfg = cfg = cfg or LocalizeConfig()
+        self.model = auditory_model(cfg, session.speed_of_sound, calibration)
+        self.model_state: object = None
+        self.keep_beliefs = keep_beliefs
+        self.timer = timer
+        self.p_detect = session.p_detect if session.p_detect is not None else cfg.p_detect
+        self.events: list[EventResult] = []
+        self._growing = _GrowingGrid(session, cfg)
+        self._known = np.zeros((0, 2))
+        self.grid: Grid | None = None
+        self.filter: GridFilter | None = None
+
+    def _start(self, t: float) -> None:
+        with stage(self.timer, "mapping"):
+            # the grid covers what was seen so far plus the margin; the free space is the
+            # map as the robot knows it (nothing before the first sound event)
+            self.grid = self._growing.at(t)
+            free = free_of(self._known, self.grid)
+            self.filter = GridFilter(self.grid, speed=self.cfg.speed, free=free)
+
+    def step(self, item: Scan | EventObservation) -> EventResult:
+        """Fuse one camera frame (eq. 4) or one sound event (eqs. 5-9) into the belief.
+
+        Items must come in time order. Returns the estimate after the item
+        (for a camera frame, ``kind`` is ``camera`` and only ``x``, ``y``,
+        ``cov`` are filled in).
+        """
+        if self.filter is None:
+            self._start(item.t)
+        sound = isinstance(item, EventObservation)
+        # the grid grows with the map; a sound event brings the map as known then
+        self._follow_map(item.t, item.occupied if sound else None)
+        # eq. 1: the belief moves on to the item's time
+        with stage(self.timer, "filter" if sound else "camera predict"):
+            self.filter.predict(item.t, free=self._free_now)
+        if not sound:
+            return self._camera(item)
+        return self._sound(item)
+
+    def _follow_map(self, t: float, occupied) -> None:
+        self._free_now = None
+        with stage(self.timer, "mapping"):
+            g = self._growing.at(t)
+            if g.extent != self.grid.extent:
+                self.filter.regrid(g, free=free_of(self._known, g), new_cells="typical")
+                self.grid = g
+            if occupied is not None and not np.array_equal(occupied, self._known):
+                self._known = occupied
+                free = free_of(occupied, self.grid)
+                # the map changed; its cells on the grid may not have
+                self._free_now = None if np.array_equal(free, self.filter.free) else free
+
+    def _camera(self, scan: Scan) -> EventResult:
+        # eq. 4: detection / no-detection
+        with stage(self.timer, "camera likelihood"):
+            s = self.session
+            loglik = log_camera(
+                scan,
+                s.pose_at(scan.t),
+                s.max_range,
+                self.p_detect,
+                self.grid.xs,
+                self.grid.ys,
+                self.cfg.detection_sigma,
             )
-    return total
+        with stage(self.timer, "camera update"):
+            if loglik is not None:
+                self.filter.update_log(loglik)
+        mean, cov = mean_cov(self.filter.belief, self.grid)
+        return EventResult(
+            t=scan.t, kind="camera", x=float(mean[0]), y=float(mean[1]), cov=cov, grid=self.grid
+        )
+
+    def _sound(self, obs: EventObservation) -> EventResult:
+        f = self.filter
+        prior = f.belief.copy() if self.keep_beliefs else None
+        # eq. 9 (or the physics model): the event's auditory likelihood
+        with stage(self.timer, "auditory likelihood"):
+            loglik = None
+            if self.model is not None:
+                loglik, self.model_state = self.model.log_likelihood(
+                    obs, self.grid, self.model_state, f.belief
+                )
+        # eq. 2: posterior = likelihood x prior, normalised; then the estimate
+        with stage(self.timer, "filter"):
+            report = f.update_log(loglik) if loglik is not None else None
+            est = f.estimate()
+        res = EventResult(
+            grid=self.grid,
+            t=obs.t,
+            kind=obs.kind,
+            x=float(est.mean[0]),
+            y=float(est.mean[1]),
+            cov=est.cov,
+            modes=list(est.modes),
+            entropy=float(est.entropy),
+            observation=obs,
+            log_likelihood=loglik if self.keep_beliefs else None,
+            prior=prior,
+            posterior=f.belief.copy() if self.keep_beliefs else None,
+            report=report,
+        )
+        self.events.append(res)
+        return res
+
+    def result(self) -> LocalizeResult:
+        """Every sound event's estimate so far, and the belief now.
+
+        With ``keep_beliefs``, every kept field is put on the current grid (the
+        grid grew with the map).
+        """
+        if self.filter is None:
+            self._start(self.session.poses[0, 0])
+        grid = self.grid
+        if self.keep_beliefs:
+            for e in self.events:
+                if e.grid.extent != grid.extent:
+                    e.prior = regrid(e.prior, e.grid, grid)
+                    e.posterior = regrid(e.posterior, e.grid, grid)
+                    if e.log_likelihood is not None:
+                        ll = e.log_likelihood
+                        e.log_likelihood = resample_nearest(ll, e.grid, grid, fill=float(ll.min()))
+                e.grid = grid
+        return LocalizeResult(list(self.events), grid, self.cfg, self.filter.belief.copy())
 
 
 def localize(
@@ -334,7 +440,7 @@ def localize(
     timer=None,
     observed=None,
 ) -> LocalizeResult:
-    """Localize the target through a session.
+    """Localize the target through a session: :meth:`Localizer.step` over its frames and events.
 
     Parameters
     ----------
@@ -345,6 +451,7 @@ def localize(
     keep_beliefs : bool
         Keep each event's prior, likelihood and posterior (for figures).
     progress : callable, optional
+        ``progress(done, total)`` per item.
     timer : nlosloc.timing.StageTimer, optional
         Adds the time of each stage: front end, perception, mapping, auditory
         likelihood and filter (predict, update, estimate) per sound event; camera
@@ -359,114 +466,12 @@ def localize(
     LocalizeResult
     """
     cfg = cfg or LocalizeConfig()
-    if calibration is None and cfg.method == "paper":
-        from nlosloc.likelihood.calibration import default_calibration
-
-        calibration = default_calibration()
-    # each event keeps what the map held occupied then (the free space the filter uses from
-    # that event on)
     if observed is None:
-        observations = observe_session(session, cfg.observe, timer=timer)
-    else:
-        observations = observed
-    camera = cfg.method != "direct-only"
-    items = [(s.t, 0, s) for s in session.scans if camera and s.detections is not None]
-    items += [(o.t, 1, o) for o in observations]
-    items.sort(key=lambda x: (x[0], x[1]))
-    with stage(timer, "mapping"):
-        # the grid covers what was seen so far plus the margin, and grows with the map
-        growing = _GrowingGrid(session, cfg)
-        grid = growing.at(items[0][0] if items else session.poses[0, 0])
-        # the free space is the map as the robot knows it: what the scans up to the latest
-        # sound event hold occupied (nothing before the first)
-        known = np.zeros((0, 2))
-        filt = GridFilter(grid, speed=cfg.speed, free=free_of(known, grid))
-    p_detect = session.p_detect if session.p_detect is not None else cfg.p_detect
-    # per edge (on a 25 cm lattice): the weight of its being a corner rather than a thin end
-    corner = {}
-    results = []
-    for done, (t, kind, item) in enumerate(items, start=1):
-        with stage(timer, "mapping"):
-            g = growing.at(t)
-            if g.extent != grid.extent:
-                filt.regrid(g, free=free_of(known, g), new_cells="typical")
-                grid = g
-            free = None
-            if kind == 1 and not np.array_equal(item.occupied, known):
-                known = item.occupied
-                free = free_of(known, grid)
-                if np.array_equal(free, filt.free):
-                    free = None  # the map changed, its cells on the grid did not
-        # eq. 1: the belief moves on to the observation's time
-        with stage(timer, "filter" if kind == 1 else "camera predict"):
-            filt.predict(t, free=free)
-        if kind == 0:
-            # eq. 4: detection / no-detection
-            with stage(timer, "camera likelihood"):
-                loglik = log_camera(
-                    item,
-                    session.pose_at(t),
-                    session.max_range,
-                    p_detect,
-                    grid.xs,
-                    grid.ys,
-                    cfg.detection_sigma,
-                )
-            with stage(timer, "camera update"):
-                if loglik is not None:
-                    filt.update_log(loglik)
-            continue
-        prior = filt.belief.copy() if keep_beliefs else None
-        # eq. 9 (or the physics model): the event's auditory likelihood
-        with stage(timer, "auditory likelihood"):
-            d = item.diffraction
-            key = tuple(np.round(d.point / 0.25).astype(int)) if d and d.matched else None
-            each = []
-            loglik = (
-                None
-                if cfg.method == "visual-only"
-                else auditory_log_likelihood(
-                    item,
-                    grid,
-                    calibration,
-                    session.speed_of_sound,
-                    cfg,
-                    corner_weight=corner.get(key, 0.5),
-                    parts=each,
-                )
-            )
-            if each and len(each[0]) == 2:
-                corner[key] = _corner_weight(corner.get(key, 0.5), each[0], filt.belief, cfg)
-        with stage(timer, "filter"):
-            report = filt.update_log(loglik) if loglik is not None else None
-            est = filt.estimate()
-        results.append(
-            EventResult(
-                grid=grid,
-                t=item.t,
-                kind=item.kind,
-                x=float(est.mean[0]),
-                y=float(est.mean[1]),
-                cov=est.cov,
-                modes=list(est.modes),
-                entropy=float(est.entropy),
-                observation=item,
-                log_likelihood=loglik if keep_beliefs else None,
-                prior=prior,
-                posterior=filt.belief.copy() if keep_beliefs else None,
-                report=report,
-            )
-        )
+        observed = observe_session(session, cfg.observe, timer=timer)
+    loc = Localizer(session, cfg, calibration, keep_beliefs=keep_beliefs, timer=timer)
+    items = sensor_items(session, observed, camera=cfg.method != "direct-only")
+    for done, item in enumerate(items, start=1):
+        loc.step(item)
         if progress:
             progress(done, len(items))
-    if keep_beliefs:
-        # every kept field on the final grid (the grid grew with the map)
-        for e in results:
-            if e.grid.extent != grid.extent:
-                e.prior = regrid(e.prior, e.grid, grid)
-                e.posterior = regrid(e.posterior, e.grid, grid)
-                if e.log_likelihood is not None:
-                    ll = e.log_likelihood
-                    e.log_likelihood = resample_nearest(ll, e.grid, grid, fill=float(ll.min()))
-            e.grid = grid
-    return LocalizeResult(results, grid, cfg, filt.belief.copy())
+    return loc.result()

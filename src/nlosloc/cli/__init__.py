@@ -183,7 +183,26 @@ def main(argv=None) -> int:
     except OSError as e:
         print(f"nlosloc: error: {e.filename or ''}: {e.strerror or e}", file=sys.stderr)
         return 2
+    except ModuleNotFoundError as e:
+        top = (e.name or "").partition(".")[0]
+        if top not in _EXTRAS:
+            raise
+        print(
+            f"nlosloc: error: {args.command} needs {top}, which is not installed: "
+            f"pip install 'nlosloc[{_EXTRAS[top]}]'",
+            file=sys.stderr,
+        )
+        return 2
     return 0
+
+
+# optional libraries and the extra that installs each (pyproject.toml)
+_EXTRAS = {
+    "matplotlib": "plot",
+    "distributed": "bench",
+    "threadpoolctl": "bench",
+    "pyroomacoustics": "bench",
+}
 
 
 def _cmd_scenes() -> int:

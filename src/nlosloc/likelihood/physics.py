@@ -72,7 +72,7 @@ class PhysicsConfig:
     wall_margin : float
         Metres beyond a perceived wall's ends that still reflect (walls are
         seen only in part), except at the diffraction edge, where the wall ends.
-    range_scale : float
+    behind_edge_scale : float
         Half-normal scale of the distance behind the edge, m (a weak prior).
     edge_wall_max_db : float
         An arrival this much stronger than the first (dB) is not the diffracted
@@ -92,7 +92,7 @@ class PhysicsConfig:
     floor: float = 1e-4
     unexplained: float = 1e-3
     wall_margin: float = 2.0
-    range_scale: float = 6.0
+    behind_edge_scale: float = 6.0
     edge_wall_max_db: float = 6.0
     specular2_min_db: float = -6.0
 
@@ -410,6 +410,10 @@ def wedge_hypotheses(edge: Wedge, origin) -> list[tuple[Wedge, float]]:
     return [(edge, 0.5), (corner, 0.5)]
 
 
+# the names of the hypotheses of :func:`wedge_hypotheses`, in its order
+HYPOTHESES = ("thin", "corner")
+
+
 def _loss_paths(entries, best_e, near_e, X, Y, edge, b0, l_d, freqs, c):
     """What each cell's level prediction rests on, whatever the edge turns out to be.
 
@@ -543,8 +547,9 @@ def log_physics(
     (ny, nx) array
         With ``parts``, also a dict of the likelihood (linear, on the same scale
         as the returned one before its floor, ``(ny, nx)``) under each hypothesis
-        alone, keyed by wedge angle (rad, rounded to 1e-6): the evidence for
-        each, given a belief, is the belief's mean of it.
+        alone, keyed by its name (``thin`` and ``corner`` for a wall end seen
+        from one side, :data:`HYPOTHESES`; ``edge`` where the edge is known): the
+        evidence for each, given a belief, is the belief's mean of it.
     """
     cfg = cfg or PhysicsConfig()
     A = np.asarray(origin, float)
@@ -644,7 +649,7 @@ def log_physics(
                 best_e[i[better]] = e_i
         refl *= match
 
-    like = np.where(hidden, refl * np.exp(-0.5 * (r_s / cfg.range_scale) ** 2), 0.0)
+    like = np.where(hidden, refl * np.exp(-0.5 * (r_s / cfg.behind_edge_scale) ** 2), 0.0)
     # where no path explains the arrival, the loss is predicted for the first-order specular
     # nearest in delay
     fallback = (best_e < 0) & (near_e >= 0)
@@ -658,16 +663,17 @@ def log_physics(
             w = float(np.clip(corner_weight, 0.0, 1.0))
             hyps = [(hyps[0][0], 1.0 - w), (hyps[1][0], w)]
         terms = []
-        for wedge, weight in hyps:
+        names = HYPOTHESES if len(hyps) > 1 else ("edge",)
+        for name, (wedge, weight) in zip(names, hyps, strict=True):
             pred = _predicted_loss(spec, img_x, img_y, psi, r_s, r_r, l_d, A, wedge, b0, band, c)
             g = np.where(
                 np.isfinite(pred), np.exp(-0.5 * ((loss_db - pred) / cfg.sigma_loss) ** 2), 1.0
             )
-            terms.append((wedge, weight, np.where(psi < receiver_angle(A, wedge)[1], g, 0.0)))
+            terms.append((name, weight, np.where(psi < receiver_angle(A, wedge)[1], g, 0.0)))
         base = like
         like = base * sum(weight * g for _, weight, g in terms)
     else:
-        base, terms = like, [(edge, 1.0, np.ones(X.shape))]
+        base, terms = like, [("edge", 1.0, np.ones(X.shape))]
     # relative to the best-supported cell (what factors all cells share cancels)
     scale = 1.0 / like.max() if like.size and like.max() > 0 else 1.0
     out = np.zeros(shape)
@@ -676,8 +682,8 @@ def log_physics(
     if not parts:
         return loglik
     each = {}
-    for wedge, _, g in terms:
+    for name, _, g in terms:
         full = np.zeros(shape)
         full[keep] = base * g * scale
-        each[round(float(wedge.wedge_angle), 6)] = full
+        each[name] = full
     return loglik, each
