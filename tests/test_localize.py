@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 
 from nlosloc.cli import main
+from nlosloc.evaluate import errors_against_truth
 from nlosloc.io import write_session
-from nlosloc.localize import LocalizeConfig, errors_against_truth, localize
+from nlosloc.localizer import LocalizeConfig, localize
 from nlosloc.sim.scene import load_scene
 from nlosloc.sim.simulate import simulate
 
@@ -22,7 +23,7 @@ def chamber_errors():
         for method in ("physics", "paper"):
             res = localize(sim.session, LocalizeConfig(method=method))
             assert [round(e.t, 2) for e in res.events] == [0.31, 0.91, 1.51]
-            out[k, method] = errors_against_truth(res, tr)
+            out[k, method] = errors_against_truth(res.events, tr)
             out[k, method + "-kinds"] = [e.kind for e in res.events]
     return out
 
@@ -106,7 +107,7 @@ def test_a_1_khz_pulse_band_limited_to_3_khz(k):
     sim = simulate(scene)
     res = localize(sim.session, LocalizeConfig(method="physics"))
     assert [e.kind for e in res.events] == ["los" if k == 1 else "nlos"] * 3
-    assert errors_against_truth(res, sim.session.truth)[-1] <= 0.3
+    assert errors_against_truth(res.events, sim.session.truth)[-1] <= 0.3
 
 
 def test_baselines_run_in_the_same_filter():
@@ -115,7 +116,8 @@ def test_baselines_run_in_the_same_filter():
     # NLOS target; physics does, on the same session
     import numpy as np
 
-    from nlosloc.localize import LocalizeConfig, errors_against_truth, localize
+    from nlosloc.evaluate import errors_against_truth
+    from nlosloc.localizer import LocalizeConfig, localize
     from nlosloc.sim.scene import load_scene
     from nlosloc.sim.simulate import simulate
 
@@ -124,7 +126,7 @@ def test_baselines_run_in_the_same_filter():
     for m in ("physics", "direct-only", "visual-only"):
         res = localize(sim.session, LocalizeConfig(method=m))
         assert res.to_json()["method"] == m
-        err[m] = errors_against_truth(res, sim.session.truth)[-1]
+        err[m] = errors_against_truth(res.events, sim.session.truth)[-1]
         if m == "direct-only":
             e = res.events[-1]
             origin = e.observation.origin
@@ -139,7 +141,7 @@ def test_baselines_run_in_the_same_filter():
 def test_grid_grows_with_the_map_seen_so_far():
     # the walking robot sees more of the corridor as it goes: the grid (what was seen so far
     # plus the margin) grows, and the kept fields all come back on the final grid
-    from nlosloc.localize import LocalizeConfig, localize, session_grid
+    from nlosloc.localizer import LocalizeConfig, localize, session_grid
     from nlosloc.sim.scene import load_scene
     from nlosloc.sim.simulate import simulate
 

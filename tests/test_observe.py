@@ -140,7 +140,7 @@ def test_each_event_knows_only_the_map_seen_so_far():
 
 def test_frames_without_depth_are_not_mapped_but_localize_runs():
     """A session may hold frames with detections and no depth profile (``ranges: []``)."""
-    from nlosloc.localize import localize
+    from nlosloc.localizer import localize
 
     session = simulate(load_scene("chamber:5")).session
     full = observe_session(session)

@@ -24,6 +24,7 @@ import numpy as np
 from nlosloc.audio.arrivals import Arrival
 from nlosloc.audio.frontend import EventAnalysis, FrontEndConfig, analyse_audio
 from nlosloc.audio.spectra import diffraction_loss
+from nlosloc.configfile import require_finite, require_positive
 from nlosloc.perception import (
     Association,
     OccupancyGrid,
@@ -69,6 +70,11 @@ class ObserveConfig:
     resolution: float = 0.05
     remap_distance: float = 0.2
     remap_angle: float = np.deg2rad(10.0)
+
+    def __post_init__(self):
+        require_positive(self, "range_noise", "edge_tolerance", "detection_tolerance")
+        require_positive(self, "resolution", "remap_distance", "remap_angle")
+        require_finite(self, "detection_window")
 
 
 @dataclass

@@ -33,6 +33,7 @@ from nlosloc.audio.beamform import (
     unit_vectors,
     whitened_spectra,
 )
+from nlosloc.configfile import require_finite, require_positive
 from nlosloc.timing import stage
 
 
@@ -86,6 +87,12 @@ class ArrivalConfig:
     direction_window: float = 1.0e-3
     spectrum_window: float = 2.0e-3
     max_elevation: float = np.deg2rad(20.0)
+
+    def __post_init__(self):
+        require_positive(self, "frame", "hop", "span", "lookback", "memory", "same_direction")
+        require_positive(self, "same_time", "max_arrivals", "grid_step", "direction_window")
+        require_positive(self, "spectrum_window", "max_elevation")
+        require_finite(self, "rise_db", "min_snr_db")
 
 
 @dataclass

@@ -20,10 +20,13 @@ instead of one IIR filter per band and channel.
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass
 
 import numpy as np
 from scipy import ndimage, special
+
+from nlosloc.configfile import ConfigError, require_finite, require_positive
 
 
 @dataclass(frozen=True)
@@ -84,6 +87,15 @@ class EventConfig:
     holdoff: float = 0.05
     max_length: float = 0.1
     quiet: float = 0.02
+
+    def __post_init__(self):
+        require_positive(self, "window", "highpass", "block", "floor_span", "false_alarm")
+        require_positive(self, "holdoff", "max_length", "quiet")
+        require_finite(self, "tail_margin_db", "floor_quantile", "min_rise_db")
+        if not 0 < self.floor_quantile < 1 or not self.false_alarm < 1:
+            raise ConfigError("floor_quantile and false_alarm: expected values in (0, 1)")
+        if not self.octaves or any(not 0 < float(f) < math.inf for f in self.octaves):
+            raise ConfigError(f"octaves: expected positive frequencies, got {self.octaves!r}")
 
 
 @dataclass(frozen=True)

@@ -25,6 +25,7 @@ from nlosloc.audio.arrivals import (
 )
 from nlosloc.audio.events import EventConfig, SoundEvent, detect_events
 from nlosloc.audio.spectra import diffraction_loss
+from nlosloc.configfile import require_finite, require_positive
 from nlosloc.sim.geometry import wrap_angle
 from nlosloc.timing import stage
 
@@ -37,6 +38,10 @@ class FrontEndConfig:
     arrivals: ArrivalConfig = field(default_factory=ArrivalConfig)
     band_snr_db: float = 6.0
     noise_span: float = 0.1
+
+    def __post_init__(self):
+        require_positive(self, "noise_span")
+        require_finite(self, "band_snr_db")
 
 
 @dataclass

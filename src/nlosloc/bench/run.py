@@ -65,7 +65,7 @@ def bench_suites(suites, quick: bool = False, jobs: int = 1, dask=None, progress
 
 def _session_stage_ms(session, cfg, repeat: int = 5) -> dict:
     """Per-event and per-frame milliseconds of each stage (best of ``repeat``), and peak MiB."""
-    from nlosloc.localize import localize
+    from nlosloc.localizer import localize
     from nlosloc.timing import StageTimer
 
     best = None
@@ -117,7 +117,7 @@ def bench_speed(
     """
     from nlosloc.bench.catalog import resolve_scene
     from nlosloc.bench.frontend import ring_array
-    from nlosloc.localize import LocalizeConfig, localize
+    from nlosloc.localizer import LocalizeConfig, localize
     from nlosloc.sim.simulate import simulate
 
     scene = resolve_scene(spec)

@@ -197,7 +197,7 @@ def run_case(case: Case, methods=None, doa: bool = True) -> dict:
     ----------
     case : Case
     methods : sequence of str, optional
-        Default: every method of :data:`nlosloc.localize.METHODS`.
+        Default: every method of :data:`nlosloc.localizer.METHODS`.
     doa : bool
         Also measure the direction finders (ours, the CRB, pyroomacoustics).
 
@@ -209,7 +209,7 @@ def run_case(case: Case, methods=None, doa: bool = True) -> dict:
         ``timing`` per method (seconds per stage with call counts, frames,
         events, total), ``doa`` rows and ``simulate_s``.
     """
-    from nlosloc.localize import METHODS, LocalizeConfig, localize
+    from nlosloc.localizer import METHODS, LocalizeConfig, localize
     from nlosloc.observe import observe_session
     from nlosloc.timing import StageTimer
 

@@ -3,7 +3,7 @@
 An auditory model turns one observed sound event into a log-likelihood over
 the grid. Each implementation owns its state across the session's events (the
 physics model's belief about what each edge is); a new term is a new class,
-not edits in the loop that calls it (:class:`nlosloc.localize.Localizer`).
+not edits in the loop that calls it (:class:`nlosloc.localizer.Localizer`).
 
 * :class:`DirectModel` — the baseline ``direct-only``: the first arrival taken
   as the direct sound at every event (what a line-of-sight localizer does);

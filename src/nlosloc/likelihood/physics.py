@@ -43,6 +43,7 @@ from functools import lru_cache
 
 import numpy as np
 
+from nlosloc.configfile import ConfigError, require_finite, require_positive
 from nlosloc.likelihood.losstable import tabulated_loss
 from nlosloc.perception.wedge import Wedge
 
@@ -95,6 +96,14 @@ class PhysicsConfig:
     behind_edge_scale: float = 6.0
     edge_wall_max_db: float = 6.0
     specular2_min_db: float = -6.0
+
+    def __post_init__(self):
+        require_positive(self, "sigma_time", "sigma_azimuth", "sigma_loss", "floor")
+        require_positive(self, "unexplained", "behind_edge_scale")
+        require_finite(self, "azimuth_outlier", "wall_margin", "edge_wall_max_db")
+        require_finite(self, "specular2_min_db")
+        if not self.floor < 1 or not 0 <= self.azimuth_outlier < 1:
+            raise ConfigError("floor and azimuth_outlier: expected values in [0, 1)")
 
 
 def nlos_angle(edge: Wedge, b0: float, x, y):
@@ -391,7 +400,7 @@ def wedge_hypotheses(edge: Wedge, origin) -> list[tuple[Wedge, float]]:
     or of an L, whose other face the array cannot see: a right-angle corner
     whose hidden face turns from the seen one toward the hidden side. Each is
     given half the weight here; :func:`log_physics` takes the corner's weight
-    (``nlosloc.localize`` carries it from event to event by Bayes' rule on each
+    (``nlosloc.localizer`` carries it from event to event by Bayes' rule on each
     hypothesis' evidence), and the loss cue is marginalised over them.
     """
     if abs(edge.wedge_angle - 2 * np.pi) > 1e-6:

@@ -351,7 +351,17 @@ def _extent(grid):
 
 
 def plot_grid_field(
-    field, grid, ax=None, title="", log=False, truth=None, estimate=None, walls=None, cmap="viridis"
+    field,
+    grid,
+    ax=None,
+    title="",
+    log=False,
+    truth=None,
+    estimate=None,
+    walls=None,
+    cmap="viridis",
+    robot=None,
+    label=None,
 ):
     """A field over the grid (a belief or a likelihood), with walls, truth and estimate.
 
@@ -365,6 +375,10 @@ def plot_grid_field(
     log : bool
     truth, estimate : (2,) arrays, optional
     walls : list of Segment, optional
+    robot : (2,) array, optional
+        The array centre (drawn as the robot), m.
+    label : str, optional
+        Colour bar label (default: what the values are, relative to their maximum).
 
     Returns
     -------
@@ -372,7 +386,7 @@ def plot_grid_field(
     """
     ax = _axes(ax, figsize=(6, 5))
     img = np.exp(field - np.max(field)) if log else field / max(float(np.max(field)), 1e-300)
-    ax.imshow(
+    im = ax.imshow(
         img,
         origin="lower",
         extent=_extent(grid),
@@ -381,13 +395,17 @@ def plot_grid_field(
         vmax=1,
         interpolation="nearest",
     )
+    default = "likelihood / its maximum" if log else "value / its maximum"
+    ax.figure.colorbar(im, ax=ax, fraction=0.046, pad=0.04, label=label or default)
     for w in walls or []:
         ax.plot([w.p0[0], w.p1[0]], [w.p0[1], w.p1[1]], color="w", lw=1.5)
+    if robot is not None:
+        ax.plot(*robot, marker="s", ms=8, mfc="tab:orange", mec="k", ls="none", label="array")
     if truth is not None:
         ax.plot(*truth, "o", mfc="none", mec="tab:cyan", ms=10, mew=2, label="truth")
     if estimate is not None:
         ax.plot(*estimate, "o", mfc="none", mec="tab:red", ms=10, mew=2, label="estimate")
-    if truth is not None or estimate is not None:
+    if truth is not None or estimate is not None or robot is not None:
         ax.legend(loc="upper right", fontsize=7)
     ax.set_title(title)
     ax.set_xlabel("x (m)")
@@ -395,13 +413,15 @@ def plot_grid_field(
     return ax
 
 
-def save_localization_figures(result, folder, truth=None):
+def save_localization_figures(result, folder, truth=None, fmt: str = "png"):
     """The paper's figures for every event of a localization, into ``folder``.
 
-    ``likelihood-NN.png``: the event's auditory likelihood (Fig. 7, joint);
-    ``update-NN.png``: the belief before and after the event (Fig. 2);
-    ``final.png``: the final belief with the estimate and the truth (Fig. 11).
-    Returns the paths written.
+    ``likelihood-NN``: the event's auditory likelihood (Fig. 7, joint);
+    ``update-NN``: the belief before and after the event (Fig. 2);
+    ``final``: the final belief with the estimate and the truth (Fig. 11).
+    Each with a colour bar, the walls, the array, the truth and the estimate;
+    ``fmt`` is ``png``, or ``svg`` / ``pdf`` for vector figures. Returns the
+    paths written.
     """
     import matplotlib
 
@@ -419,6 +439,7 @@ def save_localization_figures(result, folder, truth=None):
         if truth is not None and len(truth):
             tr = truth[int(np.argmin(np.abs(truth[:, 0] - ev.t)))][1:3]
         walls = ev.observation.walls if ev.observation is not None else None
+        robot = ev.observation.origin if ev.observation is not None else None
         if ev.log_likelihood is not None:
             fig, ax = plt.subplots(figsize=(6, 5))
             plot_grid_field(
@@ -430,8 +451,9 @@ def save_localization_figures(result, folder, truth=None):
                 walls=walls,
                 title=f"event {k} ({ev.kind}): auditory likelihood",
                 cmap="magma",
+                robot=robot,
             )
-            p = folder / f"likelihood-{k:02d}.png"
+            p = folder / f"likelihood-{k:02d}.{fmt}"
             fig.tight_layout()
             fig.savefig(p, dpi=90)
             plt.close(fig)
@@ -439,7 +461,14 @@ def save_localization_figures(result, folder, truth=None):
         if ev.prior is not None and ev.posterior is not None:
             fig, (a, b) = plt.subplots(1, 2, figsize=(11, 5))
             plot_grid_field(
-                ev.prior, grid, ax=a, truth=tr, walls=walls, title=f"event {k}: belief before"
+                ev.prior,
+                grid,
+                ax=a,
+                truth=tr,
+                walls=walls,
+                title=f"event {k}: belief before",
+                robot=robot,
+                label="belief / its maximum",
             )
             plot_grid_field(
                 ev.posterior,
@@ -449,8 +478,10 @@ def save_localization_figures(result, folder, truth=None):
                 estimate=(ev.x, ev.y),
                 walls=walls,
                 title=f"after (error {_err(ev, tr)})",
+                robot=robot,
+                label="belief / its maximum",
             )
-            p = folder / f"update-{k:02d}.png"
+            p = folder / f"update-{k:02d}.{fmt}"
             fig.tight_layout()
             fig.savefig(p, dpi=90)
             plt.close(fig)
@@ -467,8 +498,10 @@ def save_localization_figures(result, folder, truth=None):
             estimate=(ev.x, ev.y),
             walls=ev.observation.walls if ev.observation else None,
             title=f"final belief ({result.config.method}), error {_err(ev, tr)}",
+            robot=ev.observation.origin if ev.observation else None,
+            label="belief / its maximum",
         )
-        p = folder / "final.png"
+        p = folder / f"final.{fmt}"
         fig.tight_layout()
         fig.savefig(p, dpi=90)
         plt.close(fig)

@@ -15,7 +15,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from nlosloc.configfile import config_to_dict, config_to_toml, load_config
 from nlosloc.errors import NlosError
+from nlosloc.evaluate import RESULT_FORMAT
 from nlosloc.filter import Grid, GridFilter, mean_cov, regrid, resample_nearest
 from nlosloc.io import Scan
 from nlosloc.likelihood.models import AuditoryModel, DirectModel, PaperModel, PhysicsModel
@@ -24,7 +26,6 @@ from nlosloc.likelihood.visual import log_camera
 from nlosloc.observe import EventObservation, ObserveConfig, observe_session
 from nlosloc.timing import stage
 
-RESULT_FORMAT = "nlosloc-result/1"
 METHODS = ("physics", "paper", "direct-only", "visual-only")
 
 
@@ -85,6 +86,24 @@ class LocalizeConfig:
             raise NlosError(f"method: expected one of {', '.join(METHODS)}, got {self.method!r}")
         if not self.resolution > 0 or not self.speed >= 0:
             raise NlosError("resolution must be > 0 and speed >= 0")
+        if not self.margin >= 0 or not self.max_extent > self.resolution:
+            raise NlosError("margin must be >= 0 and max_extent larger than a cell")
+        for name in ("sigma_direct", "sigma_reflection", "sigma_diffraction"):
+            if not 0 < getattr(self, name) < np.pi:
+                raise NlosError(f"{name}: expected an angle in (0, pi) rad")
+        if not self.ray_range_scale > 0 or not self.detection_sigma > 0:
+            raise NlosError("ray_range_scale and detection_sigma must be > 0")
+        if not 0 < self.p_detect <= 1:
+            raise NlosError(f"p_detect: expected a probability in (0, 1], got {self.p_detect}")
+
+    @classmethod
+    def from_toml(cls, path) -> LocalizeConfig:
+        """A config from a TOML file holding the keys it changes (``[observe.frontend]``...)."""
+        return load_config(cls, path)
+
+    def to_toml(self) -> str:
+        """Every setting as TOML (what :meth:`from_toml` reads back)."""
+        return config_to_toml(self)
 
 
 @dataclass
@@ -139,29 +158,13 @@ class LocalizeResult:
             "format": RESULT_FORMAT,
             "method": self.config.method,
             "events": [e.to_json() for e in self.events],
+            "config": config_to_dict(self.config),
         }
 
     def write(self, path) -> None:
         """Write ``nlosloc-result/1`` JSON."""
         with open(path, "w") as fh:
             json.dump(self.to_json(), fh, indent=2)
-
-
-def errors_against_truth(result: LocalizeResult, truth: np.ndarray, window: float = 0.1):
-    """Distance of each event's estimate from the truth it belongs to, m.
-
-    An event (timed at its first arrival) belongs to the last truth row
-    emitted at most ``window`` s before it; an event with none gets NaN.
-    """
-    out = []
-    for e in result.events:
-        i = np.flatnonzero((truth[:, 0] <= e.t) & (truth[:, 0] >= e.t - window))
-        out.append(
-            float(np.hypot(e.x - truth[i[-1], 1], e.y - truth[i[-1], 2]))
-            if len(i)
-            else float("nan")
-        )
-    return out
 
 
 def seen_points(session) -> list[tuple[float, np.ndarray]]:

@@ -1,0 +1,224 @@
+"""``nlosloc localize``, ``inspect`` and ``calibrate``: the estimator on a session."""
+
+from __future__ import annotations
+
+from nlosloc.errors import NlosError
+
+
+def localize_config(args):
+    """The effective :class:`LocalizeConfig`: ``--config`` (or the defaults), then the flags."""
+    import dataclasses
+
+    from nlosloc.localizer import LocalizeConfig
+
+    cfg = LocalizeConfig() if args.config is None else LocalizeConfig.from_toml(args.config)
+    flags = {k: getattr(args, k) for k in ("method", "speed", "resolution")}
+    flags = {k: v for k, v in flags.items() if v is not None}
+    if "resolution" in flags and not flags["resolution"] > 0:
+        raise NlosError(f"--resolution: expected a cell size > 0 m, got {flags['resolution']:g}")
+    if "speed" in flags and not flags["speed"] >= 0:
+        raise NlosError(f"--speed: expected a speed >= 0 m/s, got {flags['speed']:g}")
+    return dataclasses.replace(cfg, **flags) if flags else cfg
+
+
+def cmd_localize(args) -> int:
+    """``nlosloc localize SESSION --out F``: a ``nlosloc-result/1`` file, and figures."""
+    import numpy as np
+    from rich.console import Console
+    from rich.progress import Progress
+
+    from nlosloc.io import read_session
+    from nlosloc.localizer import localize
+
+    cfg = localize_config(args)
+    if args.print_config:
+        print(cfg.to_toml(), end="")
+        return 0
+    session = read_session(args.session)
+    calib = None
+    if args.calibration is not None:
+        from nlosloc.likelihood.calibration import Calibration
+
+        calib = Calibration.from_json(args.calibration)
+    console = Console(stderr=True)
+    keep = args.plot is not None or args.belief is not None
+    with Progress(console=console, transient=True) as bar:
+        task = bar.add_task("localizing", total=None)
+        res = localize(
+            session,
+            cfg,
+            calibration=calib,
+            keep_beliefs=keep,
+            progress=lambda d, t: bar.update(task, completed=d, total=t),
+        )
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    res.write(args.out)
+    print(f"wrote {args.out} ({len(res.events)} events, method {cfg.method})")
+    if args.belief is not None:
+        np.savez_compressed(
+            args.belief,
+            xs=res.grid.xs,
+            ys=res.grid.ys,
+            final=res.final_belief,
+            t=np.array([e.t for e in res.events]),
+            posteriors=np.stack([e.posterior for e in res.events]) if res.events else np.zeros(0),
+        )
+        print(f"wrote {args.belief}")
+    if args.plot is not None:
+        from nlosloc.viz import save_localization_figures
+
+        paths = save_localization_figures(res, args.plot, truth=session.truth, fmt=args.format)
+        print(f"wrote {len(paths)} figures to {args.plot}/")
+    return 0
+
+
+def cmd_evaluate(args) -> int:
+    """``nlosloc evaluate RESULT SESSION``: each event's error against the truth."""
+    import json
+
+    from rich.console import Console
+    from rich.table import Table
+
+    from nlosloc.evaluate import errors_against_truth, read_result, summary
+    from nlosloc.io import read_session
+
+    if not args.window > 0:
+        raise NlosError(f"--window: expected a time > 0 s, got {args.window:g}")
+    estimates = read_result(args.result)
+    session = read_session(args.session)
+    if session.truth is None:
+        raise NlosError(f"{args.session}/truth.csv: no truth to evaluate against")
+    errors = errors_against_truth(estimates, session.truth, args.window)
+    table = Table(title=f"{args.result} against {args.session}/truth.csv")
+    for col in ("event", "t (s)", "kind", "x (m)", "y (m)", "error (m)"):
+        table.add_column(col, justify="right")
+    for k, (e, err) in enumerate(zip(estimates, errors, strict=True)):
+        shown = "no truth" if err != err else f"{err:.3f}"
+        table.add_row(str(k), f"{e.t:.4f}", e.kind, f"{e.x:.3f}", f"{e.y:.3f}", shown)
+    console = Console(width=max(Console().width, 90))
+    console.print(table)
+    s = summary(errors)
+    if s["n"]:
+        console.print(
+            f"{s['n']} events: median {s['median']:.3f} m, mean {s['mean']:.3f} m, "
+            f"p90 {s['p90']:.3f} m, last {errors[-1]:.3f} m"
+            + (f"; {s['unmatched']} without truth" if s["unmatched"] else "")
+        )
+    else:
+        console.print(f"no event has a truth row within {args.window:g} s before it")
+    if args.json is not None:
+        rows = [None if err != err else err for err in errors]
+        args.json.write_text(json.dumps({"errors": rows, "summary": s}, indent=2))
+        console.print(f"wrote {args.json}")
+    return 0
+
+
+def cmd_inspect(args) -> int:
+    """``nlosloc inspect SESSION``: the events, arrivals, edges and walls found."""
+    import json
+
+    import numpy as np
+    from rich.console import Console
+    from rich.progress import Progress
+    from rich.table import Table
+
+    from nlosloc.io import read_session
+    from nlosloc.observe import observe_session
+
+    session = read_session(args.session)
+    console = Console(width=max(Console().width, 120))
+    with Progress(console=console, transient=True) as bar:
+        task = bar.add_task("inspecting events", total=None)
+        obs = observe_session(session, progress=lambda d, t: bar.update(task, completed=d, total=t))
+    table = Table(title=f"{args.session}: {len(obs)} sound events")
+    for col in (
+        "t (s)",
+        "kind",
+        "arrivals (map deg)",
+        "diffraction point",
+        "reflection points",
+        "L_d (dB)",
+    ):
+        table.add_column(col)
+    rows = []
+    for o in obs:
+        az = ", ".join(f"{np.degrees(a.azimuth_map):.1f}" for a in o.analysis.arrivals)
+        dp = o.diffraction
+        dtxt = (
+            f"({dp.point[0]:.2f}, {dp.point[1]:.2f})"
+            if dp is not None and dp.matched
+            else (dp.reason if dp is not None else "-")
+        )
+        rtxt = "; ".join(
+            f"({r.point[0]:.2f}, {r.point[1]:.2f})" if r.matched else "none" for r in o.reflections
+        )
+        table.add_row(
+            f"{o.t:.4f}",
+            o.kind,
+            az,
+            dtxt,
+            rtxt or "-",
+            "-" if o.loss_db is None else f"{o.loss_db:.1f}",
+        )
+        rows.append(
+            {
+                "t": o.t,
+                "kind": o.kind,
+                "reasons": o.reasons,
+                "arrivals": [
+                    {
+                        "onset": a.onset,
+                        "azimuth_robot": a.azimuth,
+                        "azimuth_map": a.azimuth_map,
+                        "peak": a.peak,
+                        "snr_db": a.snr_db,
+                    }
+                    for a in o.analysis.arrivals
+                ],
+                "diffraction_point": None if dp is None or not dp.matched else dp.point.tolist(),
+                "reflection_points": [
+                    None if not r.matched else r.point.tolist() for r in o.reflections
+                ],
+                "loss_db": o.loss_db,
+                "loss_db_hz": o.loss_db_hz,
+                "spreading_max_db": o.spreading_max_db,
+            }
+        )
+    console.print(table)
+    if args.json:
+        args.json.write_text(json.dumps({"session": str(args.session), "events": rows}, indent=2))
+        console.print(f"wrote {args.json}")
+    if args.out:
+        from nlosloc.viz import save_inspection_figure
+
+        args.out.mkdir(parents=True, exist_ok=True)
+        truth = session.truth
+        for k, o in enumerate(obs):
+            tr = None
+            if truth is not None and len(truth):
+                tr = truth[int(np.argmin(np.abs(truth[:, 0] - o.t)))][1:3]
+            save_inspection_figure(session, o, args.out / f"event-{k:02d}.png", truth=tr)
+        console.print(f"wrote {len(obs)} figures to {args.out}/")
+    return 0
+
+
+def cmd_calibrate(args) -> int:
+    """``nlosloc calibrate --out F``: the BTM loss-to-angle fit for the paper method."""
+    import numpy as np
+
+    from nlosloc.likelihood.calibration import calibrate
+
+    if args.r_receiver <= 0 or args.r_source <= 0 or not 180.0 < args.wedge_angle_deg <= 360.0:
+        raise NlosError("--r-receiver and --r-source must be > 0, --wedge-angle-deg in (180, 360]")
+    if not 0 < args.band[0] < args.band[1]:
+        raise NlosError(f"--band: expected 0 < LO < HI, got {args.band[0]:g} {args.band[1]:g}")
+    cal = calibrate(
+        wedge_angle=np.deg2rad(args.wedge_angle_deg),
+        r_receiver=args.r_receiver,
+        r_source=args.r_source,
+        band=tuple(args.band),
+        degree=args.degree,
+    )
+    cal.to_json(args.out)
+    print(f"wrote {args.out}")
+    return 0
