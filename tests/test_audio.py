@@ -13,6 +13,7 @@ from nlosloc.bench.arrivals import score_arrivals, summarize
 from nlosloc.bench.bounds import crb_azimuth_uca
 from nlosloc.sim.scene import load_scene
 from nlosloc.sim.simulate import simulate
+from simcache import simulated_copy as _sim
 
 FS = 48000.0
 
@@ -64,7 +65,7 @@ def test_every_click_at_10_db_is_found(k):
 def chamber_scores():
     scores, decisions = [], []
     for k in range(1, 10):
-        sim = simulate(load_scene(f"chamber:{k}"))
+        sim = _sim(f"chamber:{k}")
         an = analyse_audio(sim.session)
         scores += score_arrivals(sim, an)
         decisions += [(e.published_nlos_test(), k > 1) for e in an]

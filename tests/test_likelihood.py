@@ -10,8 +10,7 @@ from nlosloc.likelihood.rays import log_gaussian, log_ray
 from nlosloc.likelihood.visual import log_camera
 from nlosloc.observe import observe_session
 from nlosloc.perception.wedge import Wedge
-from nlosloc.sim.scene import load_scene
-from nlosloc.sim.simulate import simulate
+from simcache import simulated_copy as _sim
 
 XS = np.arange(-1.0, 6.0, 0.05)
 YS = np.arange(-4.0, 3.0, 0.05)
@@ -73,7 +72,7 @@ def test_camera_detection_is_a_gaussian_at_the_map_position():
 @pytest.mark.parametrize("k", [3, 5, 8])
 def test_published_directions_point_at_the_target(k):
     """eq. 6 with the true NLOS angle, and eqs. 7-8 with the true reflection point."""
-    sim = simulate(load_scene(f"chamber:{k}"))
+    sim = _sim(f"chamber:{k}")
     rec = sim.events[0]
     a, e, s = rec.pose[:2], np.array([2.0, 0.5]), rec.source[:2]
     nlos = np.arctan2(*(s - e)[::-1]) - np.arctan2(*(e - a)[::-1])
@@ -97,7 +96,7 @@ def test_receiver_angle_of_the_chamber():
 
 @pytest.mark.parametrize("k", [2, 4, 7])
 def test_physics_likelihood_supports_the_target_and_not_the_lit_region(k):
-    sim = simulate(load_scene(f"chamber:{k}"))
+    sim = _sim(f"chamber:{k}")
     obs = observe_session(sim.session)[0]
     an = obs.analysis
     later = [(a.onset, a.azimuth_map) for a in an.arrivals[1:]]

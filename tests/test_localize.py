@@ -11,6 +11,7 @@ from nlosloc.io import write_session
 from nlosloc.localizer import LocalizeConfig, localize
 from nlosloc.sim.scene import load_scene
 from nlosloc.sim.simulate import simulate
+from simcache import simulated_copy as _sim
 
 
 @pytest.fixture(scope="module")
@@ -18,7 +19,7 @@ def chamber_errors():
     """Error after each click, per chamber position and method (the scene's own seed)."""
     out = {}
     for k in range(1, 10):
-        sim = simulate(load_scene(f"chamber:{k}"))
+        sim = _sim(f"chamber:{k}")
         tr = sim.session.truth
         for method in ("physics", "paper"):
             res = localize(sim.session, LocalizeConfig(method=method))
@@ -49,7 +50,7 @@ def test_nlos_median_after_three_clicks(chamber_errors):
 
 
 def test_result_file_follows_the_spec(tmp_path):
-    sim = simulate(load_scene("chamber:4"))
+    sim = _sim("chamber:4")
     write_session(sim.session, tmp_path / "s")
     out = tmp_path / "r.json"
     assert (
@@ -118,10 +119,8 @@ def test_baselines_run_in_the_same_filter():
 
     from nlosloc.evaluate import errors_against_truth
     from nlosloc.localizer import LocalizeConfig, localize
-    from nlosloc.sim.scene import load_scene
-    from nlosloc.sim.simulate import simulate
 
-    sim = simulate(load_scene("chamber:6"))
+    sim = _sim("chamber:6")
     err = {}
     for m in ("physics", "direct-only", "visual-only"):
         res = localize(sim.session, LocalizeConfig(method=m))
@@ -142,10 +141,8 @@ def test_grid_grows_with_the_map_seen_so_far():
     # the walking robot sees more of the corridor as it goes: the grid (what was seen so far
     # plus the margin) grows, and the kept fields all come back on the final grid
     from nlosloc.localizer import LocalizeConfig, localize, session_grid
-    from nlosloc.sim.scene import load_scene
-    from nlosloc.sim.simulate import simulate
 
-    sim = simulate(load_scene("corridor"))
+    sim = _sim("corridor")
     cfg = LocalizeConfig(method="paper")
     res = localize(sim.session, cfg, keep_beliefs=True)
     full = session_grid(sim.session, cfg)

@@ -9,8 +9,7 @@ import pytest
 from nlosloc.cli import main
 from nlosloc.io import write_session
 from nlosloc.observe import observe_session
-from nlosloc.sim.scene import load_scene
-from nlosloc.sim.simulate import simulate
+from simcache import simulated_copy as _sim
 
 EDGE = np.array([2.0, 0.5])
 
@@ -19,7 +18,7 @@ EDGE = np.array([2.0, 0.5])
 def chamber_observations():
     out = {}
     for k in range(1, 10):
-        sim = simulate(load_scene(f"chamber:{k}"))
+        sim = _sim(f"chamber:{k}")
         out[k] = (sim, observe_session(sim.session))
     return out
 
@@ -69,7 +68,7 @@ def test_diffraction_loss_grows_into_the_shadow(chamber_observations):
 
 
 def test_no_scans_means_no_invented_points():
-    sim = simulate(load_scene("chamber:5"))
+    sim = _sim("chamber:5")
     session = dataclasses.replace(sim.session, scans=[])
     obs = observe_session(session)
     assert len(obs) == 3
@@ -83,13 +82,13 @@ def test_no_scans_means_no_invented_points():
 
 
 def test_los_scene_is_seen_by_the_camera():
-    obs = observe_session(simulate(load_scene("los")).session)
+    obs = observe_session(_sim("los").session)
     assert [o.kind for o in obs] == ["los"] * 3
     assert all("camera sees" in " ".join(o.reasons) for o in obs)
 
 
 def test_inspect_command_writes_figures_and_json(tmp_path):
-    sim = simulate(load_scene("chamber:6"))
+    sim = _sim("chamber:6")
     write_session(sim.session, tmp_path / "s")
     argv = ["inspect", str(tmp_path / "s"), "--out", str(tmp_path / "fig")]
     assert main([*argv, "--json", str(tmp_path / "r.json")]) == 0
@@ -110,7 +109,7 @@ def test_inspect_bad_session_exits_2(tmp_path, capsys):
 
 def test_event_outside_the_pose_span_is_a_clear_error(tmp_path, capsys):
     """A time outside what poses.csv covers is an error, not an extrapolation."""
-    sim = simulate(load_scene("chamber:5"))
+    sim = _sim("chamber:5")
     s = sim.session
     s.poses = s.poses[s.poses[:, 0] <= 0.6]  # the poses stop before the second click
     s.scans = [sc for sc in s.scans if sc.t <= 0.6]
@@ -126,7 +125,7 @@ def test_each_event_knows_only_the_map_seen_so_far():
     """The moving robot's map grows: an event holds what the scans up to it hold occupied."""
     from nlosloc.perception import OccupancyGrid
 
-    session = simulate(load_scene("corridor")).session
+    session = _sim("corridor").session
     occupancy = OccupancyGrid(resolution=0.05)
     obs = observe_session(session, occupancy=occupancy)
     counts = [len(o.occupied) for o in obs]
@@ -142,7 +141,7 @@ def test_frames_without_depth_are_not_mapped_but_localize_runs():
     """A session may hold frames with detections and no depth profile (``ranges: []``)."""
     from nlosloc.localizer import localize
 
-    session = simulate(load_scene("chamber:5")).session
+    session = _sim("chamber:5").session
     full = observe_session(session)
     for s in session.scans[1::2]:
         s.ranges = np.array([])

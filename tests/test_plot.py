@@ -2,20 +2,20 @@
 
 import matplotlib
 
+from simcache import simulated_copy as _sim
+
 matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 
-from nlosloc.sim.scene import load_scene  # noqa: E402
-from nlosloc.sim.simulate import simulate  # noqa: E402
 from nlosloc.viz import plot_scene, plot_signals, save_simulation_figure  # noqa: E402
 
 
 @pytest.fixture(scope="module")
 def sim():
-    return simulate(load_scene("chamber:7"))
+    return _sim("chamber:7")
 
 
 def test_scene_plot_draws_walls_targets_and_paths(sim):

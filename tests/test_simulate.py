@@ -8,6 +8,7 @@ import pytest
 from nlosloc.sim.scene import load_scene
 from nlosloc.sim.signals import clicker_pulse, gabor_pulse, ricker_pulse
 from nlosloc.sim.simulate import simulate
+from simcache import simulated_copy as _sim
 
 
 @pytest.fixture(scope="module")
@@ -19,7 +20,7 @@ def los_sim():
 
 @pytest.fixture(scope="module")
 def chamber5():
-    return simulate(load_scene("chamber:5"))
+    return _sim("chamber:5")
 
 
 def test_scan_ranges_match_the_wall_within_noise(los_sim):
@@ -72,7 +73,7 @@ def test_no_detection_of_a_hidden_target(chamber5):
 
 
 def test_los_chamber_position_is_detected():
-    sim = simulate(load_scene("chamber:1"))
+    sim = _sim("chamber:1")
     rate = np.mean([len(s.detections) for s in sim.session.scans])
     assert rate > 0.6
 

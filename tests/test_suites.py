@@ -9,7 +9,7 @@ from nlosloc.bench.report import markdown_table, summarize
 from nlosloc.bench.suites import Case, case_scene, event_truths, run_case, suite_cases, suite_names
 from nlosloc.cli import main
 from nlosloc.sim.scene import load_scene
-from nlosloc.sim.simulate import simulate
+from simcache import simulated_copy as _sim
 
 
 def test_suites_have_their_cases():
@@ -34,7 +34,7 @@ def test_case_moves_the_target_and_raises_the_noise():
 
 @pytest.mark.parametrize(("k", "angle"), [(1, -20.0), (4, 20.0), (8, 65.0)])
 def test_truth_angle_is_the_scene_documented_nlos_angle(k, angle):
-    t = event_truths(simulate(load_scene(f"chamber:{k}")))
+    t = event_truths(_sim(f"chamber:{k}"))
     assert all(x.los == (k == 1) for x in t)
     # the chamber documents the angle seen from the robot's centre, to the degree
     assert t[0].nlos_angle_deg == pytest.approx(angle, abs=1.0)

@@ -57,7 +57,9 @@ def config_from_dict(cls, data: dict, source: str = "config", prefix: str = ""):
     cls instance
     """
     if not isinstance(data, dict):
-        raise ConfigError(f"{source}: [{prefix or 'top'}]: expected a table, got {data!r}")
+        raise ConfigError(
+            f"{source}: [{prefix.rstrip('.') or 'top'}]: expected a table, got {data!r}"
+        )
     hints = typing.get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
     kwargs = {}

@@ -297,6 +297,8 @@ class Localizer:
     keep_beliefs : bool
         Keep each event's prior, likelihood and posterior (for figures).
     timer : nlosloc.timing.StageTimer, optional
+    model : AuditoryModel, optional
+        An auditory model of one's own, in place of ``cfg.method``'s.
     """
 
     def __init__(
@@ -306,10 +308,13 @@ class Localizer:
         calibration=None,
         keep_beliefs: bool = False,
         timer=None,
+        model: AuditoryModel | None = None,
     ):
         self.session = session
         self.cfg = cfg = cfg or LocalizeConfig()
-        self.model = auditory_model(cfg, session.speed_of_sound, calibration)
+        if model is not None and not isinstance(model, AuditoryModel):
+            raise NlosError(f"model: expected an AuditoryModel, got {type(model).__name__}")
+        self.model = model or auditory_model(cfg, session.speed_of_sound, calibration)
         self.model_state: object = None
         self.keep_beliefs = keep_beliefs
         self.timer = timer
@@ -335,6 +340,11 @@ class Localizer:
         (for a camera frame, ``kind`` is ``camera`` and only ``x``, ``y``,
         ``cov`` are filled in).
         """
+        if not isinstance(item, Scan | EventObservation):
+            raise NlosError(
+                f"step: expected a camera frame (Scan) or a sound event (EventObservation), "
+                f"got {type(item).__name__}"
+            )
         if self.filter is None:
             self._start(item.t)
         sound = isinstance(item, EventObservation)
