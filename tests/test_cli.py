@@ -96,7 +96,11 @@ def test_simulate_plot(tmp_path, capsys):
     assert main(["simulate", str(scene), "--out", str(out), "--plot"]) == 0
     for name in [*SESSION_FILES, "scene.png"]:
         assert (out / name).is_file(), name
-    assert (out / "scene.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    import matplotlib.image as mpimg
+
+    img = mpimg.imread(out / "scene.png")
+    assert img.shape == (715, 1650, 4)  # the scene and the signals, 15 x 6.5 in at 110 dpi
+    assert img[..., :3].std() > 0.05
     assert "wrote figure" in capsys.readouterr().out
 
 

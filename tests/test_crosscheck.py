@@ -40,8 +40,6 @@ def test_paths_and_rirs_agree_with_pyroomacoustics(room, order, source, receiver
     for who in ("rir", "rir_ours", "rir_pra"):
         assert r[f"{who}_max_dt_samples"] <= DT_TOL, who
         assert r[f"{who}_max_dlevel_db"] <= DB_TOL, who
-    assert r["time_ours_s"] > 0
-    assert r["time_pra_s"] > 0
 
 
 @pytest.mark.parametrize(("order", "count"), [(1, 5), (2, 13), (3, 25)])

@@ -94,7 +94,11 @@ def test_inspect_command_writes_figures_and_json(tmp_path):
     assert main([*argv, "--json", str(tmp_path / "r.json")]) == 0
     figs = sorted((tmp_path / "fig").glob("event-*.png"))
     assert len(figs) == 3
-    assert figs[0].read_bytes()[:4] == b"\x89PNG"
+    import matplotlib.image as mpimg
+
+    img = mpimg.imread(figs[0])
+    assert img.shape == (650, 2000, 4)  # signals, direction map and plan, 20 x 6.5 in at 100 dpi
+    assert img[..., :3].std() > 0.05
     data = json.loads((tmp_path / "r.json").read_text())
     assert [e["kind"] for e in data["events"]] == ["nlos"] * 3
     assert np.hypot(*(np.array(data["events"][0]["diffraction_point"]) - EDGE)) < 0.05

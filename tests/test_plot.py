@@ -49,6 +49,35 @@ def test_signal_plot_has_one_trace_per_mic_and_arrival_marks(sim):
     plt.close("all")
 
 
-def test_saved_figure_is_a_png(sim, tmp_path):
+def test_saved_figure_is_the_drawn_figure(sim, tmp_path):
+    import matplotlib.image as mpimg
+
     out = save_simulation_figure(sim, tmp_path / "scene.png")
-    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    img = mpimg.imread(out)
+    # (15, 6.5) inches at 110 dpi, RGBA, and not blank: the walls are drawn in black
+    assert img.shape == (715, 1650, 4)
+    assert (img[..., :3].max(axis=2) < 0.1).sum() > 500
+
+
+def test_localization_figures_have_colour_bars_the_array_and_vector_output(tmp_path):
+    import xml.etree.ElementTree as ET
+
+    from nlosloc.localizer import localize
+    from nlosloc.viz import save_localization_figures
+
+    s = _sim("chamber:6")
+    res = localize(s.session, keep_beliefs=True)
+    paths = save_localization_figures(res, tmp_path / "svg", truth=s.session.truth, fmt="svg")
+    names = sorted(p.name for p in paths)
+    assert names == ["final.svg", *(f"likelihood-0{k}.svg" for k in range(3)),
+                     *(f"update-0{k}.svg" for k in range(3))]  # fmt: skip
+    text = (tmp_path / "svg" / "final.svg").read_text()
+    root = ET.fromstring(text)
+    assert root.tag.endswith("svg")
+    # two images (the belief, its colour bar), and the words of the bar and the legend
+    assert len(root.findall(".//{http://www.w3.org/2000/svg}image")) == 2
+    for word in ("belief / its maximum", "array", "truth", "estimate"):
+        assert f"<!-- {word} -->" in text
+    pdf = save_localization_figures(res, tmp_path / "pdf", fmt="pdf")
+    assert all(p.read_bytes()[:5] == b"%PDF-" for p in pdf)
+    plt.close("all")
