@@ -197,3 +197,24 @@ def test_core_runs_without_the_extras(chamber_sim, tmp_path):
         "nlosloc: error: localize needs matplotlib, which is not installed: "
         "pip install 'nlosloc[plot]'"
     )
+
+
+def test_the_docs_examples_run(tmp_path, monkeypatch, capsys):
+    import re
+    from pathlib import Path
+
+    text = (Path(__file__).parents[1] / "docs" / "api.md").read_text()
+    blocks = re.findall(r"```python\n(.*?)```", text, re.S)
+    assert len(blocks) == 3
+    monkeypatch.chdir(tmp_path)
+    scope: dict = {}
+    exec(blocks[0], scope)  # noqa: S102 - the worked example, as a reader would run it
+    out = capsys.readouterr().out
+    assert out.count(" nlos  (") == 3
+    last = float(re.search(r"error after the last click: ([0-9.]+) m", out).group(1))
+    assert last < 0.3
+    assert read_result(tmp_path / "result.json")[-1].t == scope["result"].events[-1].t
+    exec(blocks[2], scope)  # noqa: S102 - a model of one's own
+    for item in sensor_items(scope["session"], scope["observations"]):
+        r = scope["loc"].step(item)
+    assert np.hypot(r.x - 2.0, r.y - 0.5) < 1.0  # near the edge, as the toy model says
