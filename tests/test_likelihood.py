@@ -5,7 +5,8 @@ import pytest
 
 from nlosloc.io import Scan
 from nlosloc.likelihood.paper import diffraction_direction, reflection_direction
-from nlosloc.likelihood.physics import log_physics, receiver_angle
+from nlosloc.likelihood.paths import receiver_angle
+from nlosloc.likelihood.physics import log_physics
 from nlosloc.likelihood.rays import log_gaussian, log_ray
 from nlosloc.likelihood.visual import log_camera
 from nlosloc.observe import observe_session

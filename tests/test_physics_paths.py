@@ -10,7 +10,8 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from nlosloc.likelihood.physics import crosses_walls, log_physics
+from nlosloc.likelihood.paths import crosses_walls
+from nlosloc.likelihood.physics import log_physics
 from nlosloc.perception.wedge import Wedge
 
 C = 343.0
@@ -127,7 +128,7 @@ def test_an_arrival_every_cell_explains_does_not_favour_the_edge():
 def test_knife_edge_table_is_the_fresnel_integrals():
     from scipy.special import fresnel
 
-    from nlosloc.likelihood.physics import knife_edge_table
+    from nlosloc.likelihood.knife import knife_edge_table
 
     nus, loss = knife_edge_table()
     nu = np.random.default_rng(0).uniform(-39.0, 39.0, 20000)
@@ -144,7 +145,7 @@ def test_knife_edge_loss_of_a_leg_is_the_band_mean_of_the_fresnel_integrals():
     """A reflected leg passing the edge: the band's mean of -20 log10 |F(nu)| computed directly."""
     from scipy.special import fresnel
 
-    from nlosloc.likelihood.physics import _knife_edge_db
+    from nlosloc.likelihood.knife import knife_edge_db
 
     rng = np.random.default_rng(3)
     n = 4000
@@ -152,7 +153,7 @@ def test_knife_edge_loss_of_a_leg_is_the_band_mean_of_the_fresnel_integrals():
     px, py = rng.uniform(4.0, 7.5, n), np.zeros(n)
     X, Y = rng.uniform(4.5, 7.9, n), rng.uniform(0.5, 6.0, n)
     freqs = np.linspace(700.0, 3800.0, 8)
-    got = _knife_edge_db(px, py, X, Y, EDGE, freqs, C, np.ones(n, bool))
+    got = knife_edge_db(px, py, X, Y, EDGE, freqs, C, np.ones(n, bool))
     E, u = EDGE.point, EDGE.solid_direction
     P, x = np.stack([px, py], 1), np.stack([X, Y], 1)
     leg = x - P
@@ -189,12 +190,13 @@ AZ2 = float(np.arctan2(0.0 - 1.0, 4.0 + 5.0 / 6.0 - 4.0))
 
 
 def test_second_order_specular_is_the_image_of_an_image():
-    from nlosloc.likelihood.physics import PhysicsConfig, _second_order_paths
+    from nlosloc.likelihood.paths import second_order_paths
+    from nlosloc.likelihood.physics import PhysicsConfig
 
     cfg = PhysicsConfig()
     X, Y = np.array([7.0, 7.0]), np.array([5.0, 6.5])
     l_d = np.hypot(X - E[0], Y - E[1]) + np.hypot(*(E - A2))
-    ((dt, az, valid, model, kind),) = _second_order_paths(
+    ((dt, az, valid, model, kind),) = second_order_paths(
         FAR, FLOOR, A2, E, X, Y, l_d, C, cfg, [INNER], [T2]
     )
     assert kind == "specular-2"
@@ -206,14 +208,14 @@ def test_second_order_specular_is_the_image_of_an_image():
     # from A = (2, 1) the leg (8, y) -> floor crosses the inner wall: blocked
     l_d1 = np.hypot(X - E[0], Y - E[1]) + np.hypot(*(E - A))
     t1 = (np.hypot(*(T - np.array([14.0, -1.0]))) - l_d1[0]) / C  # A'' = (14, -1)
-    ((_, _, valid1, _, _),) = _second_order_paths(
+    ((_, _, valid1, _, _),) = second_order_paths(
         FAR, FLOOR, A, E, X, Y, l_d1, C, cfg, [INNER], [t1]
     )
     assert not valid1[0]
     # the other order (floor first) has the same image, but T -> A'' meets y = 0 at x = 11.2,
     # beyond the floor wall (seen to x = 8, allowed 2 m more): no path
     X3, Y3 = np.array([7.0]), np.array([5.0])
-    out = _second_order_paths(FLOOR, FAR, A2, E, X3, Y3, l_d[:1], C, cfg, [INNER], [T2])
+    out = second_order_paths(FLOOR, FAR, A2, E, X3, Y3, l_d[:1], C, cfg, [INNER], [T2])
     assert not out or not out[0][2][0]
 
 
@@ -227,17 +229,18 @@ def test_a_strong_second_order_arrival_fixes_the_target_a_weak_one_does_not():
     good = ll >= ll.max() - 0.5
     assert np.max(np.hypot(X[good] - T[0], Y[good] - T[1])) < 0.6
     # nor from a direction that misses its last wall (the floor): unexplained
-    from nlosloc.likelihood.physics import PhysicsConfig, _from_wall
+    from nlosloc.likelihood.paths import from_wall
+    from nlosloc.likelihood.physics import PhysicsConfig
 
-    assert _from_wall(A2, FLOOR, E, PhysicsConfig(), AZ2)
-    assert not _from_wall(A2, FLOOR, E, PhysicsConfig(), AZ2 + np.pi / 2)
+    assert from_wall(A2, FLOOR, E, PhysicsConfig(), AZ2)
+    assert not from_wall(A2, FLOOR, E, PhysicsConfig(), AZ2 + np.pi / 2)
     # 12 dB weaker than the first arrival it cannot be that undiffracted path: unexplained
     weak = log_physics(XS, YS, A2, EDGE, walls, 0.0, [(T2, AZ2, -12.0)], None, (500, 4000), C)
     assert _at(weak, *T) < weak.max() - 3.0
 
 
 def test_a_wall_end_seen_from_one_side_is_a_thin_end_or_a_corner():
-    from nlosloc.likelihood.physics import wedge_hypotheses
+    from nlosloc.likelihood.level import wedge_hypotheses
 
     (thin, w1), (corner, w2) = wedge_hypotheses(EDGE, A)
     assert (w1, w2) == (0.5, 0.5)
@@ -252,8 +255,9 @@ def test_a_wall_end_seen_from_one_side_is_a_thin_end_or_a_corner():
 @pytest.mark.parametrize("wedge_angle", [2 * np.pi, 1.5 * np.pi])
 def test_wall_then_edge_level_is_btm_of_the_image_over_btm_of_the_cell(wedge_angle):
     """M_r - M_d of the path T -> far wall -> E -> A, against BTM evaluated directly."""
+    from nlosloc.likelihood.level import predicted_loss, wedge_hypotheses
     from nlosloc.likelihood.losstable import table_axes
-    from nlosloc.likelihood.physics import _predicted_loss, receiver_angle, wedge_hypotheses
+    from nlosloc.likelihood.paths import receiver_angle
     from nlosloc.sim.propagation.btm import WedgeGeometry, btm_transfer_function
 
     wedge = [w for w, _ in wedge_hypotheses(EDGE, A2) if w.wedge_angle == wedge_angle][0]
@@ -264,9 +268,7 @@ def test_wall_then_edge_level_is_btm_of_the_image_over_btm_of_the_cell(wedge_ang
     r_s = np.array([np.hypot(*(T - E))])
     r_r = float(np.hypot(*(E - A2)))
     nan = np.array([np.nan])
-    got = _predicted_loss(nan, img[:1], img[1:], psi, r_s, r_r, r_s + r_r, A2, wedge, b0, band, C)[
-        0
-    ]
+    got = predicted_loss(nan, img[:1], img[1:], psi, r_s, r_r, r_s + r_r, A2, wedge, b0, band, C)[0]
 
     # the same from BTM: angles about the edge from the face below it (y = 2, x < 6), counter-
     # clockwise through the open region

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from functools import lru_cache
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -69,13 +70,13 @@ def build_tables(path=None, c: float = 343.0, step_deg: float = 5.0, progress=No
     """Compute and save the tables of the thin end (2 pi) and the corner (3 pi / 2)."""
     path = Path(path) if path is not None else shipped_path()
     step = np.deg2rad(step_deg)
-    arrays = {}
+    arrays: dict[str, Any] = {"c": np.array(c), "step_deg": np.array(step_deg)}
     jobs = [(w, t) for w in (2 * np.pi, 1.5 * np.pi) for t in theta_bins(w, step)]
     for done, (w, t) in enumerate(jobs, start=1):
         arrays[_key(w, t)] = compute_table(w, t, c).astype(np.float32)
         if progress:
             progress(done, len(jobs))
-    np.savez_compressed(path, c=np.array(c), step_deg=np.array(step_deg), **arrays)
+    np.savez_compressed(path, **arrays)
     return path
 
 

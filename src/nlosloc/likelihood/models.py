@@ -37,7 +37,10 @@ class AuditoryModel(Protocol):
     hypotheses by their evidence.
     """
 
-    name: str
+    @property
+    def name(self) -> str:
+        """The method's name (``physics``, ``paper``, ...)."""
+        ...
 
     def log_likelihood(
         self, obs: EventObservation, grid: Grid, state: object, belief: np.ndarray
