@@ -95,7 +95,7 @@ def load_config(cls, path):
 
 def config_to_dict(cfg) -> dict:
     """The table of a config dataclass: every field, nested dataclasses as sub-tables."""
-    out = {}
+    out: dict[str, object] = {}
     for f in dataclasses.fields(cfg):
         v = getattr(cfg, f.name)
         if dataclasses.is_dataclass(v):
@@ -143,8 +143,8 @@ def _value(kind, value, source: str, where: str):
     """``value`` checked against the field's annotation (float, int, bool, str, tuple)."""
     origin = typing.get_origin(kind)
     if origin in (typing.Union, types.UnionType):
-        args = [a for a in typing.get_args(kind) if a is not type(None)]
-        kind = args[0] if len(args) == 1 else kind
+        members = [a for a in typing.get_args(kind) if a is not type(None)]
+        kind = members[0] if len(members) == 1 else kind
         origin = typing.get_origin(kind)
     if kind is bool:
         if not isinstance(value, bool):
@@ -168,7 +168,7 @@ def _value(kind, value, source: str, where: str):
         args = typing.get_args(kind)
         if not isinstance(value, list):
             raise ConfigError(f"{source}: {where}: expected an array, got {value!r}")
-        if args and args[-1] is not Ellipsis and len(args) != len(value):
+        if args and args[-1] is not Ellipsis and len(args) != len(value):  # fixed length
             raise ConfigError(
                 f"{source}: {where}: expected an array of {len(args)}, got {len(value)}"
             )

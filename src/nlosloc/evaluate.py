@@ -55,16 +55,16 @@ def read_result(path) -> list[Estimate]:
     if not isinstance(events, list):
         raise ResultError(f"{p}: events: expected a list")
     out = []
-    for k, e in enumerate(events):
-        if not isinstance(e, dict):
+    for k, entry in enumerate(events):
+        if not isinstance(entry, dict):
             raise ResultError(f"{p}: events[{k}]: expected an object")
         vals = {}
         for key in ("t", "x", "y"):
-            v = e.get(key)
+            v = entry.get(key)
             if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
                 raise ResultError(f"{p}: events[{k}].{key}: expected a finite number, got {v!r}")
             vals[key] = float(v)
-        out.append(Estimate(vals["t"], str(e.get("kind", "")), vals["x"], vals["y"]))
+        out.append(Estimate(vals["t"], str(entry.get("kind", "")), vals["x"], vals["y"]))
     return out
 
 

@@ -18,7 +18,7 @@ import numpy as np
 from nlosloc.configfile import config_to_dict, config_to_toml, load_config
 from nlosloc.errors import NlosError
 from nlosloc.evaluate import RESULT_FORMAT
-from nlosloc.filter import Grid, GridFilter, mean_cov, regrid, resample_nearest
+from nlosloc.filter import Grid, GridFilter, UpdateReport, mean_cov, regrid, resample_nearest
 from nlosloc.io import Scan
 from nlosloc.likelihood.models import AuditoryModel, DirectModel, PaperModel, PhysicsModel
 from nlosloc.likelihood.physics import PhysicsConfig
@@ -121,7 +121,7 @@ class EventResult:
     log_likelihood: np.ndarray | None = None
     prior: np.ndarray | None = None
     posterior: np.ndarray | None = None
-    report: object = None
+    report: UpdateReport | None = None
     grid: Grid | None = None
 
     def to_json(self) -> dict:
@@ -138,7 +138,7 @@ class EventResult:
                 for m in self.modes
             ],
         }
-        if self.report is not None and getattr(self.report, "downweighted", False):
+        if self.report is not None and self.report.downweighted:
             out["downweighted"] = str(self.report.reason)
         return out
 
@@ -322,10 +322,14 @@ class Localizer:
         self.events: list[EventResult] = []
         self._growing = _GrowingGrid(session, cfg)
         self._known = np.zeros((0, 2))
-        self.grid: Grid | None = None
-        self.filter: GridFilter | None = None
+        self._free_now: np.ndarray | None = None
+        self._started = False
+
+    grid: Grid
+    filter: GridFilter
 
     def _start(self, t: float) -> None:
+        self._started = True
         with stage(self.timer, "mapping"):
             # the grid covers what was seen so far plus the margin; the free space is the
             # map as the robot knows it (nothing before the first sound event)
@@ -345,17 +349,19 @@ class Localizer:
                 f"step: expected a camera frame (Scan) or a sound event (EventObservation), "
                 f"got {type(item).__name__}"
             )
-        if self.filter is None:
+        if not self._started:
             self._start(item.t)
-        sound = isinstance(item, EventObservation)
-        # the grid grows with the map; a sound event brings the map as known then
-        self._follow_map(item.t, item.occupied if sound else None)
-        # eq. 1: the belief moves on to the item's time
-        with stage(self.timer, "filter" if sound else "camera predict"):
+        if isinstance(item, EventObservation):
+            # the grid grows with the map; a sound event brings the map as known then
+            self._follow_map(item.t, item.occupied)
+            # eq. 1: the belief moves on to the event's time
+            with stage(self.timer, "filter"):
+                self.filter.predict(item.t, free=self._free_now)
+            return self._sound(item)
+        self._follow_map(item.t, None)
+        with stage(self.timer, "camera predict"):
             self.filter.predict(item.t, free=self._free_now)
-        if not sound:
-            return self._camera(item)
-        return self._sound(item)
+        return self._camera(item)
 
     def _follow_map(self, t: float, occupied) -> None:
         self._free_now = None
@@ -429,17 +435,18 @@ class Localizer:
         With ``keep_beliefs``, every kept field is put on the current grid (the
         grid grew with the map).
         """
-        if self.filter is None:
+        if not self._started:
             self._start(self.session.poses[0, 0])
         grid = self.grid
         if self.keep_beliefs:
             for e in self.events:
-                if e.grid.extent != grid.extent:
-                    e.prior = regrid(e.prior, e.grid, grid)
-                    e.posterior = regrid(e.posterior, e.grid, grid)
+                was = e.grid if e.grid is not None else grid
+                if was.extent != grid.extent:
+                    e.prior = regrid(e.prior, was, grid)
+                    e.posterior = regrid(e.posterior, was, grid)
                     if e.log_likelihood is not None:
                         ll = e.log_likelihood
-                        e.log_likelihood = resample_nearest(ll, e.grid, grid, fill=float(ll.min()))
+                        e.log_likelihood = resample_nearest(ll, was, grid, fill=float(ll.min()))
                 e.grid = grid
         return LocalizeResult(list(self.events), grid, self.cfg, self.filter.belief.copy())
 

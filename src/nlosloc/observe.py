@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from nlosloc.angles import wrap_angle
 from nlosloc.audio.arrivals import Arrival
 from nlosloc.audio.frontend import EventAnalysis, FrontEndConfig, analyse_audio
 from nlosloc.audio.spectra import diffraction_loss
@@ -36,7 +37,6 @@ from nlosloc.perception import (
     scan_segments,
 )
 from nlosloc.perception.wedge import Wedge
-from nlosloc.sim.geometry import wrap_angle
 from nlosloc.timing import stage
 
 
@@ -270,13 +270,15 @@ def _observe_event(
     else:
         kind = "los"
 
-    wedge = edges[diffraction.index].wedge(origin, walls) if edge else None
+    wedge = None
+    if diffraction is not None and diffraction.index is not None and diffraction.matched:
+        wedge = edges[diffraction.index].wedge(origin, walls)
     loss = loss_mean = spread = None
     later = an.strongest_later()
     if kind == "nlos" and first is not None and later is not None:
         loss = diffraction_loss(first, later)
         loss_mean = diffraction_loss(first, later, mean=True)
-        if edge:
+        if diffraction is not None and diffraction.point is not None:
             d = float(np.hypot(*(diffraction.point - origin)))
             dt = later.onset - first.onset
             spread = float(20 * np.log10((d + session.speed_of_sound * dt) / d))

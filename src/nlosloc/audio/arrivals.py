@@ -15,6 +15,7 @@ at its onset, and its level and magnitude spectrum taken from that beam.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 from dataclasses import dataclass, field
@@ -22,6 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.ndimage import maximum_filter1d, minimum_filter1d
 
+from nlosloc.angles import wrap_angle
 from nlosloc.audio.beamform import (
     local_maxima,
     local_peaks,
@@ -95,7 +97,7 @@ class ArrivalConfig:
         require_finite(self, "rise_db", "min_snr_db")
 
 
-@dataclass
+@dataclass(frozen=True)
 class Arrival:
     """One arrival of a sound event.
 
@@ -119,8 +121,9 @@ class Arrival:
         Magnitude spectrum of the beam over ``spectrum_window``, dB.
     vertical : bool
         True when it was judged a floor or ceiling echo (rejected).
-    azimuth_map : float or None
-        Direction in the map frame, rad (set by the caller from the pose).
+    azimuth_map : float
+        Direction in the map frame, rad; NaN until the arrival is placed in the
+        map (:meth:`in_map`).
     """
 
     onset: float
@@ -132,7 +135,11 @@ class Arrival:
     freqs: np.ndarray = field(repr=False, default_factory=lambda: np.zeros(0))
     spectrum_db: np.ndarray = field(repr=False, default_factory=lambda: np.zeros(0))
     vertical: bool = False
-    azimuth_map: float | None = None
+    azimuth_map: float = math.nan
+
+    def in_map(self, yaw: float) -> Arrival:
+        """The arrival with its map-frame direction, from the robot's ``yaw`` (rad) at its onset."""
+        return dataclasses.replace(self, azimuth_map=float(wrap_angle(self.azimuth + yaw)))
 
 
 def mean_psd(x: np.ndarray, fs: float, nperseg: int, dtype=None):
@@ -204,7 +211,9 @@ def estimate_band(segment: np.ndarray, noise: np.ndarray, fs: float, min_snr_db:
     return band_from_psd(f, pe, pn, fs, min_snr_db)
 
 
-def event_and_noise_psd(segment: np.ndarray, noise: np.ndarray, fs: float):
+def event_and_noise_psd(
+    segment: np.ndarray, noise: np.ndarray, fs: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Welch PSDs (mean over channels) of an event and of the noise before it, on shared bins.
 
     ``nperseg = min(256, len(segment), len(noise))``, in the audio's precision.
@@ -666,19 +675,19 @@ def extract_arrivals(
     with stage(timer, "beamforming"):
         times, grid, srp, power = direction_map(seg, fs, mics, c, band, cfg, min_power=thr)
     coh_floor = 1.2 * noise.coherence
-    noise = max(noise.power, 1e-300)
+    noise_power = max(noise.power, 1e-300)
     # directional power: the window's power shared out by the SRP map
     dpow = srp * power[:, None]
     mem = max(int(round(cfg.memory / cfg.hop)), 1)
     persist = max(int(round(cfg.frame / cfg.hop)), 1)
     tol = max(int(round(np.deg2rad(3.0) / cfg.grid_step)), 1)
     candidates = []
-    loud = np.flatnonzero(power >= noise * 10 ** (cfg.min_snr_db / 10))
+    loud = np.flatnonzero(power >= noise_power * 10 ** (cfg.min_snr_db / 10))
     # the most each direction held over the last `mem` windows (0 before the first)
     past_all = np.zeros_like(dpow)
     for j in range(1, mem + 1):
         np.maximum(past_all[j:], dpow[:-j], out=past_all[j:])
-    floor_k = noise * srp.mean(axis=1)
+    floor_k = noise_power * srp.mean(axis=1)
     rise = 10 ** (cfg.rise_db / 10)
     sl = srp[loud]
     # the directions whose power rose over what they held (and over the noise's share)
@@ -751,11 +760,24 @@ def extract_arrivals(
         # as an arrival found is dropped before its direction is refined)
         known = [] if vertical_aperture else [(x.onset, x.azimuth) for x in arrivals]
         arr = _measure(
-            seg, fs, mics, c, band, noise, az, tc, fl, cfg, cache, known, t0 + a / fs, not_before
+            seg,
+            fs,
+            mics,
+            c,
+            band,
+            noise_power,
+            az,
+            tc,
+            fl,
+            cfg,
+            cache,
+            known,
+            t0 + a / fs,
+            not_before,
         )
         if arr is None or not 0.0 <= arr.onset <= seg.shape[0] / fs:
             continue
-        arr.onset += t0 + a / fs
+        arr = dataclasses.replace(arr, onset=arr.onset + (t0 + a / fs))  # session time
         same = any(
             abs(np.angle(np.exp(1j * (arr.azimuth - x.azimuth)))) < cfg.same_direction
             and abs(arr.onset - x.onset) < cfg.same_time
@@ -852,13 +874,13 @@ def _measure(
     vertical = False
     if has_elevation:
         # the elevation at that azimuth (1 degree), then the azimuth at that elevation
-        i = int(round(az1 / cfg.grid_step)) % len(grid)
-        e0 = float(els[int(np.argmax(pm[:, i]))])
+        col = int(round(az1 / cfg.grid_step)) % len(grid)
+        e0 = float(els[int(np.argmax(pm[:, col]))])
         fine = e0 + np.deg2rad(np.arange(-5.0, 5.5, 1.0))
         pe = srp_phat(Xw, f, mics, c, np.full(fine.shape, az1), fine)
         el = float(fine[int(np.argmax(pe))])
     az1, coh = refine_azimuth(Xw, f, mics, c, az1, cfg.grid_step, 0.0 if el is None else el)
-    if has_elevation:
+    if el is not None:
         vertical = bool(abs(el) > cfg.max_elevation)
         # re-time it on the beam toward its full direction
         y = beam(seg[lo:hi], fs, mics, c, az1, el)

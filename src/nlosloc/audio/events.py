@@ -385,8 +385,8 @@ def detect_events(audio: np.ndarray, fs: float, cfg: EventConfig | None = None) 
     lo = _FRAME // 2 - _HOP // 2
     hop = np.arange(_HOP)
     for i, model in enumerate(models):
-        j = model.above(frames[:, i])
-        above[np.minimum(lo + j[:, None] * _HOP + hop, n - 1).ravel()] = True
+        hits = model.above(frames[:, i])
+        above[np.minimum(lo + hits[:, None] * _HOP + hop, n - 1).ravel()] = True
     whole = frames[:, 0] if len(frames) else None
     quiet_n = max(int(cfg.quiet * fs), 1)
     max_n = int(cfg.max_length * fs)

@@ -26,7 +26,6 @@ from nlosloc.audio.arrivals import (
 from nlosloc.audio.events import EventConfig, SoundEvent, detect_events
 from nlosloc.audio.spectra import diffraction_loss
 from nlosloc.configfile import require_finite, require_positive
-from nlosloc.sim.geometry import wrap_angle
 from nlosloc.timing import stage
 
 
@@ -214,13 +213,12 @@ def analyse_audio(
         prev_stop = ev.stop
         if not arrivals:
             continue
-        kept = [a for a in arrivals if not a.vertical]
-        rejected = [a for a in arrivals if a.vertical]
-        t = kept[0].onset if kept else arrivals[0].onset
+        t = next((a.onset for a in arrivals if not a.vertical), arrivals[0].onset)
         # the SLAM pose at every onset and at the event's time, in one interpolation
         poses = session.pose_at(np.array([a.onset for a in arrivals] + [t]))
-        for a, yaw in zip(arrivals, poses[:-1, 2], strict=True):
-            a.azimuth_map = float(wrap_angle(a.azimuth + yaw))
+        arrivals = [a.in_map(yaw) for a, yaw in zip(arrivals, poses[:-1, 2], strict=True)]
+        kept = [a for a in arrivals if not a.vertical]
+        rejected = [a for a in arrivals if a.vertical]
         out.append(EventAnalysis(ev, t, band, noise_power, kept, rejected, dmap, poses[-1].copy()))
         if progress:
             progress(k + 1, len(events))
