@@ -433,7 +433,7 @@ def _read_scans(path: Path) -> list[Scan]:
         _fail(path, f"unreadable: {e.strerror or e}")
     except UnicodeDecodeError:
         _fail(path, "not a UTF-8 text file")
-    scans = []
+    scans: list[Scan] = []
     for i, line in enumerate(lines, start=1):
         if not line.strip():
             continue

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from nlosloc.sim.geometry import wrap_angle
+from nlosloc.angles import wrap_angle
 
 
 @dataclass(frozen=True)

@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import os
 import time
+from typing import Any
 
 import numpy as np
 
@@ -88,7 +89,7 @@ def bench_simulate(
     base = time_simulation(scene, repeat)
     tick()
     audio_s = scene.duration
-    out = {
+    out: dict[str, Any] = {
         "scene": scene_spec,
         "baseline": {
             "mics": len(scene.array),
@@ -185,7 +186,7 @@ def bench_doa(
                 for w in windows:
                     n = int(round(w * fs))
                     nfft = 32 if n <= 48 else 64
-                    finders = [
+                    finders: list[SrpPhat | PraDirectionFinder] = [
                         SrpPhat(s.array, c),
                         PraDirectionFinder("SRP", s.array, c, fs, nfft),
                         PraDirectionFinder("NormMUSIC", s.array, c, fs, nfft),
@@ -220,7 +221,9 @@ def bench_doa(
     return out
 
 
-def bench_frontend(positions=range(1, 10), snrs=(None, 20.0, 10.0), seeds=(0, 1), progress=None):
+def bench_frontend(
+    positions=range(1, 10), snrs=(None, 20.0, 10.0), seeds=(0, 1), progress=None
+) -> list[dict]:
     """Accuracy of the auditory front end on the chamber, beside the Cramér–Rao bound.
 
     Parameters

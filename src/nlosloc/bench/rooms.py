@@ -267,7 +267,9 @@ def _generate(index: int, seed: int, cfg: RoomConfig) -> tuple[dict, dict]:
     static = bool(rng.random() < cfg.p_static)
     for tries in range(1, cfg.max_tries + 1):
         lay = _draw(rng, cfg, kind, static)
-        checked = None if lay is None else _check(lay)
+        if lay is None:
+            continue
+        checked = _check(lay)
         if checked is None:
             continue
         centre_paths, edges = checked
@@ -624,7 +626,11 @@ def _check(lay: _Layout):
         ):
             return None
         paths = find_paths(world, target, centre, lay.paths)
-        diff = [p for p in paths if p.kind == "diffraction" and world.edges[p.edge].wall == occ]
+        diff = [
+            p
+            for p in paths
+            if p.kind == "diffraction" and p.edge is not None and world.edges[p.edge].wall == occ
+        ]
         refl = [
             p
             for p in paths
@@ -633,7 +639,9 @@ def _check(lay: _Layout):
         if not diff or not refl:
             return None
         centre_paths.append(paths)
-        edges.append(world.edges[min(diff, key=lambda p: p.length).edge])
+        nearest = min(diff, key=lambda p: p.length).edge
+        assert nearest is not None  # a diffraction path carries its edge
+        edges.append(world.edges[nearest])
     return centre_paths, edges
 
 
@@ -698,7 +706,7 @@ def _noise_for_snr(lay: _Layout, centre_paths, rounds: int = 8, tol: float = 0.0
     white = (rng.standard_normal((len(heard[0][0]), n)), rng.standard_normal((int(0.1 * fs), n)))
     gain = 10 ** (lay.meta["snr_db"] / 20)
     s = np.median([np.sqrt(np.mean(y[: int(2e-3 * fs)] ** 2)) for y, _ in heard]) / gain
-    windows = [None] * len(heard)
+    windows: list[ArrivalConfig | None] = [None] * len(heard)
     for step in range(rounds):
         ratios = []
         for k, (y, mics) in enumerate(heard):
@@ -709,11 +717,13 @@ def _noise_for_snr(lay: _Layout, centre_paths, rounds: int = 8, tol: float = 0.0
             if band == (max(100.0, 0.01 * fs), 0.45 * fs):  # nothing stands out
                 return None
             frac = (band[1] - band[0]) / (0.5 * fs)
-            if windows[k] is None:  # sized by the spectral centroid, which the noise hardly moves
-                windows[k] = windows_for_band(ArrivalConfig(), band, centroid_from_psd(*psd, band))
-            onset = leading_edge(y, lay.lead, s * np.sqrt(frac), int(round(windows[k].frame * fs)))
+            wcfg = windows[k]
+            if wcfg is None:  # sized by the spectral centroid, which the noise hardly moves
+                wcfg = windows_for_band(ArrivalConfig(), band, centroid_from_psd(*psd, band))
+                windows[k] = wcfg
+            onset = leading_edge(y, lay.lead, s * np.sqrt(frac), int(round(wcfg.frame * fs)))
             s0 = max(int(np.floor(onset)) - 4, 0)
-            win = mics[:, s0 : s0 + int(round(windows[k].direction_window * fs))]
+            win = mics[:, s0 : s0 + int(round(wcfg.direction_window * fs))]
             ratios.append(np.mean([_band_power(w, fs, band) for w in win]) / frac)
         ratios = [ratios[k] for k in which]
         new = float(np.sqrt(np.median(ratios))) / gain
@@ -743,7 +753,9 @@ def _first_arrivals(lay: _Layout, centre_paths):
     fs, c = sim["sample_rate"], sim["speed_of_sound"]
     pulse = _pulse(lay.data["source"], fs)
     n_span, n_mic = int(ArrivalConfig().span * fs), lay.lead + int(0.006 * fs)
-    heard, which, seen = [], [], {}
+    heard: list[tuple[np.ndarray, np.ndarray]] = []
+    which: list[int] = []
+    seen: dict[tuple, int] = {}
     for t, paths in zip(lay.times, centre_paths, strict=True):
         pose = _reception_pose(lay.trajectory, t, lay.target, c)
         key = tuple(np.round(pose, 9))

@@ -18,6 +18,7 @@ from __future__ import annotations
 import dataclasses
 import time
 import tracemalloc
+from typing import Any
 
 import numpy as np
 
@@ -75,6 +76,8 @@ def _session_stage_ms(session, cfg, repeat: int = 5) -> dict:
         total = sum(v for v in timer.seconds.values())
         if best is None or total < best[0]:
             best = (total, timer, res)
+    if best is None:  # no run at all: nothing to measure
+        raise ValueError(f"repeat: expected an integer >= 1, got {repeat!r}")
     _, timer, res = best
     frames = max(sum(s.detections is not None for s in session.scans), 1)
     events = max(len(res.events), 1)
@@ -124,7 +127,7 @@ def bench_speed(
     session = simulate(scene).session
     localize(session, LocalizeConfig(max_extent=extents[0]))  # warm the caches
     total = len(extents) + len(mics)
-    out = {"scene": spec, "by_grid": [], "by_mics": []}
+    out: dict[str, Any] = {"scene": spec, "by_grid": [], "by_mics": []}
     done = 0
     for ext in extents:
         # a margin as wide as the grid, so that the grid is the full ``ext`` a side

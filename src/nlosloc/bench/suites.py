@@ -23,12 +23,17 @@ from __future__ import annotations
 import dataclasses
 import time
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from nlosloc.bench.catalog import resolve_scene
 from nlosloc.sim.scene import Event, Scene
 from nlosloc.sim.simulate import simulate
+
+if TYPE_CHECKING:
+    from nlosloc.audio.frontend import EventAnalysis
+    from nlosloc.localizer import EventResult
 
 
 @dataclass(frozen=True)
@@ -168,7 +173,8 @@ def _doa_rows(sim, analyses, window: float = 2e-3) -> list[dict]:
                 continue
             true_az = arr.azimuth - np.deg2rad(sc.azimuth_error)
             rho = max(10 ** (arr.snr_db / 10) - 1, 1e-3)
-            crb = crb_azimuth_uca(len(s.array), radius, rho, 1e-3, *an.band, c)
+            f_lo, f_hi = an.band
+            crb = crb_azimuth_uca(len(s.array), radius, rho, 1e-3, f_lo, f_hi, c)
             row = {
                 "arrival": j + 1,
                 "snr_db": float(arr.snr_db),
@@ -228,9 +234,9 @@ def run_case(case: Case, methods=None, doa: bool = True) -> dict:
     observe_s = time.perf_counter() - t
     for method in methods:
         timer = StageTimer()
-        for k in shared.seconds:
-            timer.seconds[k] = shared.seconds[k]
-            timer.calls[k] = shared.calls[k]
+        for stage in shared.seconds:
+            timer.seconds[stage] = shared.seconds[stage]
+            timer.calls[stage] = shared.calls[stage]
         t = time.perf_counter()
         res = localize(
             sim.session,
@@ -246,11 +252,11 @@ def run_case(case: Case, methods=None, doa: bool = True) -> dict:
             "stages": timer.as_dict(),
         }
         if analyses is None:
-            analyses = [e.observation.analysis for e in res.events]
+            analyses = [_analysis(e) for e in res.events]
         for e in res.events:
             k = _truth_of(truths, e.t)
             tr = truths[k] if k is not None else None
-            an = e.observation.analysis
+            an = _analysis(e)
             rows.append(
                 {
                     "method": method,
@@ -272,6 +278,13 @@ def run_case(case: Case, methods=None, doa: bool = True) -> dict:
         "doa": _doa_rows(sim, analyses or []) if doa else [],
         "simulate_s": sim_s,
     }
+
+
+def _analysis(event: EventResult) -> EventAnalysis:
+    """The front end's analysis behind an event of a result (each one is a sound event)."""
+    obs = event.observation
+    assert obs is not None  # a LocalizeResult's events all come from sound events
+    return obs.analysis
 
 
 def _truth_of(truths: list[EventTruth], t: float, window: float = 0.1) -> int | None:

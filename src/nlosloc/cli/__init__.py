@@ -16,6 +16,7 @@ and the problem), 1 on an unexpected internal error. The parser is in
 from __future__ import annotations
 
 import sys
+from types import ModuleType
 
 from nlosloc.cli.parser import build_parser
 from nlosloc.errors import NlosError
@@ -31,6 +32,7 @@ _EXTRAS = {
 
 def _command(name: str):
     """The function that runs command ``name`` (its module imported only now)."""
+    mod: ModuleType
     if name in ("scenes", "simulate", "demo"):
         from nlosloc.cli import simulate as mod
     elif name == "bench":

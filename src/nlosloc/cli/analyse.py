@@ -55,13 +55,17 @@ def cmd_localize(args) -> int:
     res.write(args.out)
     print(f"wrote {args.out} ({len(res.events)} events, method {cfg.method})")
     if args.belief is not None:
+        posteriors: list[np.ndarray] = []
+        for e in res.events:
+            assert e.posterior is not None  # kept: --belief turns keep_beliefs on
+            posteriors.append(e.posterior)
         np.savez_compressed(
             args.belief,
             xs=res.grid.xs,
             ys=res.grid.ys,
             final=res.final_belief,
             t=np.array([e.t for e in res.events]),
-            posteriors=np.stack([e.posterior for e in res.events]) if res.events else np.zeros(0),
+            posteriors=np.stack(posteriors) if res.events else np.zeros(0),
         )
         print(f"wrote {args.belief}")
     if args.plot is not None:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 from nlosloc.errors import NlosError
 
 
@@ -39,7 +41,8 @@ def cmd_bench(args) -> int:
     if args.plots is not None and args.plots.exists() and not args.plots.is_dir():
         raise NlosError(f"{args.plots}: not a folder")
     console = Console(width=max(Console().width, 110))
-    results, md = {}, ["# nlosloc bench", ""]
+    results: dict[str, Any] = {}
+    md = ["# nlosloc bench", ""]
     for part in parts:
         columns = (*Progress.get_default_columns()[:1], BarColumn(), MofNCompleteColumn())
         with Progress(*columns, TimeElapsedColumn(), console=console, transient=True) as bar:
@@ -48,6 +51,7 @@ def cmd_bench(args) -> int:
             def tick(d, t, task=task, bar=bar):
                 bar.update(task, completed=d, total=t)
 
+            r: dict | list[dict]
             if part == "suites":
                 try:
                     r = benchrun.bench_suites(
@@ -78,8 +82,8 @@ def cmd_bench(args) -> int:
             console.print(bench.rich_table(title, cols, rows))
             md += [f"**{title}**", "", markdown_table(cols, rows), ""]
     if args.plots and "suites" in results:
-        r = results["suites"]
-        for p in plot_suites(r["results"], r["summary"], args.plots):
+        suites_res = results["suites"]
+        for p in plot_suites(suites_res["results"], suites_res["summary"], args.plots):
             console.print(f"wrote {p}")
     if args.markdown:
         args.markdown.write_text("\n".join(md))

@@ -82,7 +82,7 @@ def cmd_demo(args) -> int:
     table = Table(title="nlosloc demo: the chamber experiment (simulated), error after each click")
     for col in ("pos", "NLOS angle", "decisions", "physics (m)", "paper (m)", "figures"):
         table.add_column(col, justify="right")
-    finals = {"physics": [], "paper": []}
+    finals: dict[str, list[float]] = {"physics": [], "paper": []}
     for k in track(positions, description="simulating and localizing", console=console):
         out = args.out / f"chamber-{k}"
         sim = simulate_to(f"chamber:{k}", out, plot=True, quiet=True)

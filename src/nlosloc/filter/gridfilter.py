@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -168,7 +169,9 @@ class GridFilter:
         cfg = FilterConfig() if config is None else config
         if not isinstance(cfg, FilterConfig):
             raise FilterError(f"config: expected a FilterConfig, got {type(config).__name__}")
-        changes = {k: v for k, v in (("speed", speed), ("eps", eps)) if v is not None}
+        changes: dict[str, Any] = {
+            k: v for k, v in (("speed", speed), ("eps", eps)) if v is not None
+        }
         self.config = dataclasses.replace(cfg, **changes)
         self.grid = grid
         self.space = FreeSpace(free, grid.shape)

@@ -227,15 +227,17 @@ class FreeSpace:
                 raise GridError("FreeSpace: expected a mask or a shape, got neither")
             f = np.ones(tuple(int(v) for v in shape), dtype=bool)
         else:
-            f = as_free(free, np.shape(free) if shape is None else shape)
+            checked = as_free(free, np.shape(free) if shape is None else shape)
+            assert checked is not None  # as_free gives None only for a None mask
+            f = checked
         self.mask = f.copy()
         self.mask.flags.writeable = False
         self.shape = f.shape
         self.n_free = int(np.count_nonzero(f))
         self.all_free = self.n_free == f.size
         self._keep = int(keep)
-        self._runs = {}
-        self._passes = {}
+        self._runs: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+        self._passes: dict[tuple[int, float], tuple[_RunPass, ...]] = {}
 
     def runs(self, axis: int):
         """``(lo, hi, dwall)`` flat int arrays of the runs along ``axis``.
@@ -372,7 +374,7 @@ class _RunPass:
                 self.q_l, self.q_r = pflat(ic - r - 1, qw), pflat(ic + r + 1, qw)
         self.inv_z = np.ascontiguousarray(inv_z)
 
-    def _sl(self, a: int, b: int):
+    def _sl(self, a: int, b: int | None):
         return (slice(None), slice(a, b)) if self.axis == 1 else (slice(a, b), slice(None))
 
     def __call__(self, b: np.ndarray) -> np.ndarray:

@@ -49,12 +49,12 @@ import numpy as np
 from nlosloc.configfile import ConfigError, require_finite, require_positive
 from nlosloc.likelihood.level import HYPOTHESES, loss_paths, predicted_loss, wedge_hypotheses
 from nlosloc.likelihood.paths import (
-    from_wall,
-    second_order_paths,
-    wall_paths,
     crosses_walls,
+    from_wall,
     nlos_angle,
     receiver_angle,
+    second_order_paths,
+    wall_paths,
 )
 from nlosloc.perception.wedge import Wedge
 

@@ -595,7 +595,7 @@ def _runs(s, m, t_dir, gap, res, free, grid) -> list[tuple[int, int]]:
         q = np.arange(s[k] + res, s[k + 1] - 0.5 * res, res)
         iy, ix, inside = grid.cells_of(m[None, :] + q[:, None] * t_dir[None, :])
         if 2 * np.count_nonzero(free[iy[inside], ix[inside]]) >= len(q):
-            bounds.append(k + 1)
+            bounds.append(int(k) + 1)
     bounds.append(len(s))
     return list(zip(bounds[:-1], bounds[1:], strict=True))
 

@@ -445,12 +445,13 @@ def extract_segments(
         segs = [_make_segment(P, i, j, o) for i, j in pieces if j - i + 1 >= min_points]
         # 4. neighbours that met at a split point end where their lines cross
         for k in range(len(segs) - 1):
-            a, b = segs[k], segs[k + 1]
-            if a.last + 1 == b.first:
-                c = _corner(a, b, P, a.last, th.gap + th.split_tol)
+            sa, sb = segs[k], segs[k + 1]
+            assert sa.last is not None  # _make_segment always sets first/last
+            if sa.last + 1 == sb.first:
+                c = _corner(sa, sb, P, sa.last, th.gap + th.split_tol)
                 if c is not None:
-                    segs[k] = replace(a, p1=c)
-                    segs[k + 1] = replace(b, p0=c)
+                    segs[k] = replace(sa, p1=c)
+                    segs[k + 1] = replace(sb, p0=c)
         segments += segs
     return segments
 

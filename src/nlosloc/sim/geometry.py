@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from nlosloc.angles import wrap_angle  # noqa: F401  (re-exported: the one wrap)
+
 
 class GeometryError(ValueError):
     """Raised for malformed geometric input (wrong shape, NaN, degenerate)."""
@@ -38,13 +40,6 @@ def as_points(x, name: str = "points") -> np.ndarray:
     if not np.all(np.isfinite(arr)):
         raise GeometryError(f"{name}: expected finite coordinates, got NaN or inf")
     return arr
-
-
-def wrap_angle(a):
-    """Wrap angles to ``(-pi, pi]``, radians."""
-    a = np.asarray(a, dtype=float)
-    w = np.mod(a + np.pi, 2.0 * np.pi) - np.pi
-    return np.where(w == -np.pi, np.pi, w)
 
 
 def cross2(u, v):

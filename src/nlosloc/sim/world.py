@@ -161,7 +161,12 @@ def build_world(outlines, reflection) -> World:
     -------
     World
     """
-    fa, fb, nn, rr, fw, polys = [], [], [], [], [], []
+    fa: list[np.ndarray] = []
+    fb: list[np.ndarray] = []
+    nn: list[np.ndarray] = []
+    rr: list[float] = []
+    fw: list[int] = []
+    polys: list[np.ndarray | None] = []
     edges: list[Edge] = []
     for w, (outline, coef) in enumerate(zip(outlines, reflection, strict=True)):
         pts = np.asarray(outline, dtype=float)

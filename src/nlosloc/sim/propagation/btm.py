@@ -153,9 +153,9 @@ def btm_bin_integrals(geom: WedgeGeometry, s_edges, c: float, n_gauss: int = 4) 
             term = term - 4.0 * np.sin(eps[i]) / (nu**2 * a**3) / (b2 + u * u)
         total += term
     out = (total * w[None, :]).sum(axis=1) * half
-    for i in np.flatnonzero(singular):
-        b = 2.0 * abs(np.sin(0.5 * eps[i])) / (nu * a)
-        amp = 4.0 * np.cos(0.5 * eps[i]) * np.sign(eps[i]) / (nu * a * a)
+    for j in np.flatnonzero(singular):
+        b = 2.0 * abs(np.sin(0.5 * eps[j])) / (nu * a)
+        amp = 4.0 * np.cos(0.5 * eps[j]) * np.sign(eps[j]) / (nu * a * a)
         out = out + amp * (np.arctan(hi / b) - np.arctan(lo / b))
     return k * out
 

@@ -203,12 +203,12 @@ def plan_image_paths(world: World, source, receiver, order: int):
     """
     source = np.asarray(source, float)
     receiver = np.asarray(receiver, float)
-    out = []
+    out: list[tuple[np.ndarray, float, float, tuple[int, ...]]] = []
     if not world.blocked(source, receiver):
         out.append((np.array([source, receiver]), float(np.hypot(*(receiver - source))), 1.0, ()))
-    frontier = [([source], ())]
+    frontier: list[tuple[list[np.ndarray], tuple[int, ...]]] = [([source], ())]
     for _ in range(order):
-        nxt = []
+        nxt: list[tuple[list[np.ndarray], tuple[int, ...]]] = []
         for images, faces in frontier:
             for f in range(world.n_faces):
                 if faces and _same_line(world, faces[-1], f):
@@ -271,7 +271,7 @@ def plan_diffraction_paths(world: World, source, receiver, combined: bool, refle
     """
     source = np.asarray(source, float)
     receiver = np.asarray(receiver, float)
-    out = []
+    out: list[tuple[str, np.ndarray, int, tuple[int, ...], np.ndarray, np.ndarray]] = []
     for ei, edge in enumerate(world.edges):
         apex = edge.apex
         pts = np.array([source, apex, receiver])

@@ -100,6 +100,8 @@ def render_diffraction(path: Path, fs: float, c: float, cfg: RenderConfig, t_off
     taps : (N,) array
         Impulse response samples, 1/m, times the path's gain.
     """
+    if path.wedge is None:
+        raise ValueError("render_diffraction: not a diffraction path (path.wedge is None)")
     p = cfg.oversample
     step = 1.0 / (p * fs)
     m0, vals = btm_fine_response(path.wedge, c, step, cfg.diffraction_duration, t_offset)
