@@ -5,10 +5,11 @@ import dataclasses
 import numpy as np
 import pytest
 
-from nlosloc.audio.arrivals import aic_onset, estimate_band, leading_edge
+from nlosloc.audio.band import estimate_band
 from nlosloc.audio.beamform import SrpPhat, local_peaks
 from nlosloc.audio.events import detect_events
 from nlosloc.audio.frontend import analyse_audio
+from nlosloc.audio.onset import aic_onset, leading_edge
 from nlosloc.bench.arrivals import score_arrivals, summarize
 from nlosloc.bench.bounds import crb_azimuth_uca
 from nlosloc.sim.scene import load_scene
@@ -162,8 +163,9 @@ def _two_storey():
 
 @pytest.mark.parametrize(("elevation_deg", "vertical"), [(0.0, False), (-40.0, True), (45.0, True)])
 def test_two_storey_array_flags_steep_arrivals(elevation_deg, vertical):
-    from nlosloc.audio.arrivals import extract_arrivals, noise_reference
+    from nlosloc.audio.arrivals import extract_arrivals
     from nlosloc.audio.beamform import unit_vectors
+    from nlosloc.audio.dirmap import noise_reference
     from nlosloc.sim.signals import clicker_pulse
 
     rng = np.random.default_rng(11)

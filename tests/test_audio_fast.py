@@ -5,7 +5,8 @@ import pytest
 from scipy.optimize import minimize_scalar
 from scipy.signal import butter, sosfilt, welch
 
-from nlosloc.audio import arrivals, beamform, events
+from nlosloc.audio import band as bands
+from nlosloc.audio import beamform, dirmap, events, onset, steering
 from nlosloc.audio.events import EventConfig
 
 FS = 48000.0
@@ -26,7 +27,7 @@ def _ring(m=8, r=0.1):
 def test_mean_psd_is_welch(rng, n, nper, dtype, rtol):
     x = rng.normal(size=(n, 8)).astype(dtype)
     f, p = welch(x, FS, nperseg=nper, axis=0)
-    f2, p2 = arrivals.mean_psd(x, FS, nper)
+    f2, p2 = bands.mean_psd(x, FS, nper)
     np.testing.assert_array_equal(f2, f)
     np.testing.assert_allclose(p2, p.mean(axis=1), rtol=rtol)
 
@@ -47,7 +48,7 @@ def test_fminbound_takes_scipys_steps(rng):
 @pytest.mark.parametrize("band", [(187.5, 3000.0), (700.0, 21562.5)])
 def test_band_spectra_are_the_fft_at_the_band(rng, band):
     frames = rng.normal(size=(30, 8, 48))
-    X, f, power = arrivals._band_spectra(frames, FS, band)
+    X, f, power = bands.band_spectra(frames, FS, band)
     win = np.hanning(50)[1:-1]
     ref = np.fft.rfft(frames * win, 64, axis=-1)
     fb = np.fft.rfftfreq(64, 1 / FS)
@@ -128,7 +129,7 @@ def test_leading_edge_matches_the_loop(rng):
         if rng.random() < 0.3:
             y = np.round(y, 1)  # ties
         args = (rng.uniform(0, len(y)), rng.uniform(0, 1), int(rng.integers(1, 60)))
-        assert arrivals.leading_edge(y, *args) == _leading_edge_loop(y, *args)
+        assert onset.leading_edge(y, *args) == _leading_edge_loop(y, *args)
 
 
 def test_single_precision_map_is_the_srp(rng):
@@ -138,8 +139,8 @@ def test_single_precision_map_is_the_srp(rng):
     x = rng.normal(size=(20, 8, sel.sum())) + 1j * rng.normal(size=(20, 8, sel.sum()))
     xw = x / np.abs(x)
     grid = np.deg2rad(np.arange(360.0))
-    steer = arrivals._all_bins_steering_real(tuple(mics.ravel()), 343.0, nfft, fs, grid[1], (0.0,))
+    steer = steering.all_bins_steering_real(tuple(mics.ravel()), 343.0, nfft, fs, grid[1], (0.0,))
     i = np.flatnonzero(sel)
-    fast = arrivals._srp_map_single(xw, steer[i[0] : i[-1] + 1])
+    fast = dirmap.srp_map_single(xw, steer[i[0] : i[-1] + 1])
     ref = np.array([beamform.srp_phat(w, f[sel], mics, 343.0, grid) for w in xw])
     np.testing.assert_allclose(fast, ref, rtol=0, atol=1e-6)

@@ -13,7 +13,8 @@ import math
 import numpy as np
 import pytest
 
-from nlosloc.audio.arrivals import aic_onset, band_from_psd, leading_edge
+from nlosloc.audio.band import band_from_psd
+from nlosloc.audio.onset import aic_onset, leading_edge
 from nlosloc.filter import update
 from nlosloc.likelihood.models import PhysicsModel
 from nlosloc.likelihood.physics import PhysicsConfig, log_physics

@@ -15,14 +15,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from nlosloc.audio.arrivals import (
-    Arrival,
-    ArrivalConfig,
-    band_from_psd,
-    event_and_noise_psd,
-    extract_arrivals,
-    noise_reference,
-)
+from nlosloc.audio.arrivals import Arrival, extract_arrivals
+from nlosloc.audio.band import band_from_psd, event_and_noise_psd
+from nlosloc.audio.config import ArrivalConfig
+from nlosloc.audio.dirmap import noise_reference
 from nlosloc.audio.events import EventConfig, SoundEvent, detect_events
 from nlosloc.audio.spectra import diffraction_loss
 from nlosloc.configfile import require_finite, require_positive
@@ -61,7 +57,7 @@ class EventAnalysis:
     rejected : list of Arrival
         Arrivals judged floor or ceiling echoes.
     direction_map : tuple
-        ``(times, grid, srp, power)`` of :func:`~nlosloc.audio.arrivals.direction_map`.
+        ``(times, grid, srp, power)`` of :func:`~nlosloc.audio.dirmap.direction_map`.
     pose : (3,) array
         SLAM pose at the first onset.
     """
@@ -100,13 +96,11 @@ class EventAnalysis:
         return diffraction_loss(self.first, later)
 
 
-def spectral_centroid(segment, noise, fs: float, band) -> float:
-    """Centroid of an event's power above the noise within its band, Hz."""
-    return centroid_from_psd(*event_and_noise_psd(segment, noise, fs), band)
-
-
 def centroid_from_psd(f, pe, pn, band) -> float:
-    """:func:`spectral_centroid` from the PSDs of :func:`.arrivals.event_and_noise_psd`."""
+    """Centroid of an event's power above the noise within its band, Hz.
+
+    From the PSDs of :func:`.band.event_and_noise_psd` (Hz, and power per Hz).
+    """
     ex = np.maximum(np.asarray(pe, dtype=float) - pn, 0.0)
     sel = (f >= band[0]) & (f <= band[1])
     if ex[sel].sum() <= 0:

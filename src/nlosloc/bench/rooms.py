@@ -37,13 +37,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from nlosloc.audio.arrivals import (
-    ArrivalConfig,
-    band_from_psd,
-    event_and_noise_psd,
-    leading_edge,
-)
+from nlosloc.audio.band import band_from_psd, event_and_noise_psd
+from nlosloc.audio.config import ArrivalConfig
 from nlosloc.audio.frontend import centroid_from_psd, windows_for_band
+from nlosloc.audio.onset import leading_edge
 from nlosloc.errors import SceneError
 from nlosloc.sim.geometry import cross2, point_segment_distance
 from nlosloc.sim.propagation.paths import PathConfig, find_paths
