@@ -10,19 +10,21 @@ import numpy as np
 import pytest
 
 from nlosloc.audio.spectra import diffraction_loss
-from nlosloc.likelihood import calibration as cal_mod
+from nlosloc.likelihood import calibfit as cal_mod
+from nlosloc.likelihood.calibfit import (
+    calibrate,
+    calibration_points,
+    fit_calibration,
+    predicted_loss,
+)
 from nlosloc.likelihood.calibration import (
     CALIBRATION_FORMAT,
     Calibration,
     CalibrationError,
     CalibrationSetup,
-    calibrate,
-    calibration_points,
     default_calibration,
     default_path,
-    fit_calibration,
     load_calibration,
-    predicted_loss,
 )
 from nlosloc.sim.propagation.btm import btm_transfer_function
 from nlosloc.sim.world import Edge, build_world, nlos_angle

@@ -210,7 +210,7 @@ def cmd_calibrate(args) -> int:
     """``nlosloc calibrate --out F``: the BTM loss-to-angle fit for the paper method."""
     import numpy as np
 
-    from nlosloc.likelihood.calibration import calibrate
+    from nlosloc.likelihood.calibfit import calibrate
 
     if args.r_receiver <= 0 or args.r_source <= 0 or not 180.0 < args.wedge_angle_deg <= 360.0:
         raise NlosError("--r-receiver and --r-source must be > 0, --wedge-angle-deg in (180, 360]")
