@@ -22,17 +22,15 @@ from nlosloc.perception.associate import (
     associate_reflection,
 )
 from nlosloc.perception.edges import OccludingEdge, occluding_edges
-from nlosloc.perception.occupancy import (
+from nlosloc.perception.mapfeatures import (
     MapEdge,
-    OccupancyGrid,
     PerceivedMap,
-    SensorModel,
     build_map,
     map_edges,
     map_walls,
     perceive,
-    trace_beams,
 )
+from nlosloc.perception.occupancy import OccupancyGrid, SensorModel, trace_beams
 from nlosloc.perception.scan import (
     ScanPoints,
     beam_angles,

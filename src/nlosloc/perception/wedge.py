@@ -1,7 +1,7 @@
 """The diffraction edge as the estimator uses it: one type for every perceived edge.
 
 A scan's :class:`~nlosloc.perception.edges.OccludingEdge` and a map's
-:class:`~nlosloc.perception.occupancy.MapEdge` are what perception found; each
+:class:`~nlosloc.perception.mapfeatures.MapEdge` are what perception found; each
 turns into a :class:`Wedge` (their ``wedge`` method), the one thing the observation
 and the likelihoods read: the point, the side the hidden region lies on as seen
 from the array, the direction into the solid and the open wedge angle.
