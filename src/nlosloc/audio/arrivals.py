@@ -36,7 +36,12 @@ from nlosloc.audio.beamform import (
 from nlosloc.audio.config import ArrivalConfig
 from nlosloc.audio.dirmap import NoiseReference, direction_map, srp_map
 from nlosloc.audio.onset import aic_onset, leading_edge
-from nlosloc.audio.steering import all_bins_steering, beam, steering_cached
+from nlosloc.audio.steering import (
+    all_bins_steering,
+    beam,
+    has_vertical_aperture,
+    steering_cached,
+)
 from nlosloc.timing import stage
 
 
@@ -172,7 +177,7 @@ def extract_arrivals(
     prev = np.vstack([dpow[:1], dpow[:-1]])
     # (in the plane only: with a vertical aperture a renewed rise from an arrival's azimuth
     # is mostly its floor or ceiling echo, measured as a tail and judged by its elevation)
-    vertical_aperture = np.ptp(mics[:, 2]) > 0.01
+    vertical_aperture = has_vertical_aperture(mics)
     again = (
         (not vertical_aperture)
         & ~rising
@@ -306,7 +311,7 @@ def _measure(
     Xw, f = whitened_spectra(win.T, fs, band)
     # the full circle on this window; of its peaks, the one nearest the candidate
     grid = np.arange(0.0, 2 * np.pi, cfg.grid_step)
-    has_elevation = np.ptp(mics[:, 2]) > 0.01
+    has_elevation = has_vertical_aperture(mics)
     if has_elevation:
         # azimuth x elevation; the azimuth profile is the best over elevation
         els = np.deg2rad(np.arange(-70.0, 71.0, 5.0))

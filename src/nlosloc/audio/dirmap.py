@@ -13,7 +13,7 @@ import numpy as np
 
 from nlosloc.audio.band import band_spectra
 from nlosloc.audio.config import ArrivalConfig
-from nlosloc.audio.steering import all_bins_steering_real, grid_steering
+from nlosloc.audio.steering import all_bins_steering_real, grid_steering, has_vertical_aperture
 
 
 def srp_map_single(Xw: np.ndarray, steer: np.ndarray) -> np.ndarray:
@@ -95,7 +95,7 @@ def direction_map(
         Xl = X[loud]
         Xl = Xl / np.maximum(np.abs(Xl), 1e-30)
         nfft = int(2 ** np.ceil(np.log2(frames.shape[-1])))  # that of band_spectra
-        if np.ptp(mics[:, 2]) > 0.01:
+        if has_vertical_aperture(mics):
             # a vertical aperture: the map is the best over a few elevations, so that floor
             # and ceiling echoes show up (to be recognised and rejected) instead of hiding
             els = np.deg2rad(np.array([-60.0, -30.0, 0.0, 30.0, 60.0]))

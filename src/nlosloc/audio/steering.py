@@ -121,3 +121,13 @@ def steering_cached(cache: dict, mics, c, freqs, azimuth, elevation):
     if key not in cache:
         cache[key] = steering(mics, c, freqs, azimuth, elevation)
     return cache[key]
+
+
+def has_vertical_aperture(mics, min_height: float = 0.01) -> bool:
+    """Whether the array spans more than ``min_height`` m in z (and so resolves elevation).
+
+    ``mics`` is ``(M, 3)``, robot frame, m. A planar array cannot tell an
+    arrival from its floor or ceiling echo; one with a vertical aperture can,
+    and its direction maps and measurements then search elevation too.
+    """
+    return bool(np.ptp(np.asarray(mics, dtype=float)[:, 2]) > min_height)
