@@ -29,6 +29,7 @@ def _pink(rng, n, m):
     return y / y.std(axis=0)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("colour", ["white", "pink"])
 def test_no_false_events_in_a_minute_of_noise(colour):
     rng = np.random.default_rng(7)
@@ -73,6 +74,7 @@ def chamber_scores():
     return scores, decisions
 
 
+@pytest.mark.slow
 def test_chamber_arrivals_at_20_db_or_more(chamber_scores):
     scores, _ = chamber_scores
     summ = summarize(scores)
@@ -190,6 +192,7 @@ def test_two_storey_array_flags_steep_arrivals(elevation_deg, vertical):
     assert np.degrees(a.azimuth) == pytest.approx(30.0, abs=1.5)
 
 
+@pytest.mark.slow
 def test_floor_and_ceiling_echoes_never_kept_with_a_two_storey_array():
     scene = load_scene("chamber:5")
     scene = dataclasses.replace(

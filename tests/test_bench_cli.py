@@ -2,9 +2,12 @@
 
 import json
 
+import pytest
+
 from nlosloc.cli import main
 
 
+@pytest.mark.slow
 def test_bench_simulate_writes_json(tmp_path):
     out = tmp_path / "b.json"
     assert main(["bench", "--only", "simulate", "--repeat", "1", "--json", str(out)]) == 0

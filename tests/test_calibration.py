@@ -268,6 +268,7 @@ def test_weights():
 # ---------------------------------------------------------------- fit and default file
 
 
+@pytest.mark.slow
 def test_default_file_regenerates(default_cal):
     fresh = calibrate()
     assert fresh.setup == default_cal.setup

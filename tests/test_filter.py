@@ -574,6 +574,7 @@ def make_likelihood(kind, arr, belief):
     return arr
 
 
+@pytest.mark.slow
 @settings(max_examples=150, deadline=None)
 @given(
     steps=st.lists(observation(), min_size=1, max_size=12),

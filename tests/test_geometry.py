@@ -280,6 +280,7 @@ coord = st.floats(min_value=-10.0, max_value=10.0, allow_nan=False, allow_infini
 point = st.tuples(coord, coord)
 
 
+@pytest.mark.slow
 @settings(max_examples=400, deadline=None)
 @given(p=point, q=point, a=point, b=point)
 def test_segment_hits_matches_ccw_predicate(p, q, a, b):
@@ -429,6 +430,7 @@ def test_ray_cast_range_to_aimed_point(o, a, b, u0):
     assert float(point_segment_distance(hit, a, b)[0]) < 1e-8
 
 
+@pytest.mark.slow
 @settings(max_examples=300, deadline=None)
 @given(
     o=point,

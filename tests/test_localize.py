@@ -29,6 +29,7 @@ def chamber_errors():
     return out
 
 
+@pytest.mark.slow
 def test_chamber_decisions(chamber_errors):
     for k in range(1, 10):
         assert chamber_errors[k, "physics-kinds"] == (["los"] * 3 if k == 1 else ["nlos"] * 3)
@@ -137,6 +138,7 @@ def test_baselines_run_in_the_same_filter():
     assert err["visual-only"] > 0.5
 
 
+@pytest.mark.slow
 def test_grid_grows_with_the_map_seen_so_far():
     # the walking robot sees more of the corridor as it goes: the grid (what was seen so far
     # plus the margin) grows, and the kept fields all come back on the final grid

@@ -7,6 +7,7 @@ from nlosloc.likelihood import losstable
 from nlosloc.likelihood.losstable import compute_table, loss_table, table_axes, theta_bins
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     ("wedge", "theta_deg"), [(2 * np.pi, 200.0), (2 * np.pi, 300.0), (1.5 * np.pi, 235.0)]
 )
@@ -21,6 +22,7 @@ def test_shipped_table_is_btm(wedge, theta_deg):
     assert np.max(np.abs(shipped - fresh)) < 1e-3  # dB (stored as float32)
 
 
+@pytest.mark.slow
 def test_speed_of_sound_rescales_the_frequency_axis():
     # the loss depends on f L / c only: a table at 343 m/s read at c = 330 m/s holds the
     # loss at the frequencies f 330 / 343

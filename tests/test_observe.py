@@ -23,6 +23,7 @@ def chamber_observations():
     return out
 
 
+@pytest.mark.slow
 def test_los_nlos_decision_on_the_chamber(chamber_observations):
     verdicts = [
         (o.kind == ("los" if k == 1 else "nlos"))
@@ -87,6 +88,7 @@ def test_los_scene_is_seen_by_the_camera():
     assert all("camera sees" in " ".join(o.reasons) for o in obs)
 
 
+@pytest.mark.slow
 def test_inspect_command_writes_figures_and_json(tmp_path):
     sim = _sim("chamber:6")
     write_session(sim.session, tmp_path / "s")

@@ -19,6 +19,9 @@ from nlosloc.errors import NlosError, SceneError
 from nlosloc.sim.scene import load_scene
 from nlosloc.sim.simulate import simulate
 
+# processes and Dask clusters take seconds to start: the whole module is in the slow set
+pytestmark = pytest.mark.slow
+
 
 @pytest.fixture(scope="module")
 def cluster():

@@ -59,6 +59,7 @@ def test_saved_figure_is_the_drawn_figure(sim, tmp_path):
     assert (img[..., :3].max(axis=2) < 0.1).sum() > 500
 
 
+@pytest.mark.slow
 def test_localization_figures_have_colour_bars_the_array_and_vector_output(tmp_path):
     import xml.etree.ElementTree as ET
 

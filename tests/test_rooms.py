@@ -100,6 +100,7 @@ def test_gives_up_with_a_clear_error():
 # the 50 default scenes
 
 
+@pytest.mark.slow
 def test_all_build(suite):
     assert len(suite) == 50
     for k, (scene, info) in enumerate(suite):

@@ -130,6 +130,7 @@ def test_bench_cli_rejects_bad_options(capsys):
     assert main(["bench", "--jobs", "0"]) == 2
 
 
+@pytest.mark.slow
 def test_bench_cli_suites_quick(tmp_path):
     out = tmp_path / "b.json"
     md = tmp_path / "b.md"
