@@ -18,7 +18,15 @@ import numpy as np
 from nlosloc.configfile import config_to_dict, config_to_toml, load_config
 from nlosloc.errors import NlosError
 from nlosloc.evaluate import RESULT_FORMAT
-from nlosloc.filter import Grid, GridFilter, UpdateReport, mean_cov, regrid, resample_nearest
+from nlosloc.filter import (
+    FilterConfig,
+    Grid,
+    GridFilter,
+    UpdateReport,
+    mean_cov,
+    regrid,
+    resample_nearest,
+)
 from nlosloc.io import Scan
 from nlosloc.likelihood.models import AuditoryModel, DirectModel, PaperModel, PhysicsModel
 from nlosloc.likelihood.physics import PhysicsConfig
@@ -50,7 +58,8 @@ class LocalizeConfig:
     max_extent : float
         Largest grid side, m.
     speed : float
-        Typical target speed for the random-walk motion model, m/s.
+        Typical target speed for the random-walk motion model, m/s (the
+        filter's default, :class:`nlosloc.filter.FilterConfig`).
     sigma_direct : float
         Direction uncertainty of a direct (LOS) arrival, rad.
     sigma_reflection : float
@@ -71,7 +80,7 @@ class LocalizeConfig:
     resolution: float = 0.05
     margin: float = 4.0
     max_extent: float = 24.0
-    speed: float = 0.05
+    speed: float = FilterConfig.speed
     sigma_direct: float = np.deg2rad(2.0)
     sigma_reflection: float = np.deg2rad(3.0)
     sigma_diffraction: float = np.deg2rad(6.0)

@@ -38,7 +38,9 @@ class FilterConfig:
     Attributes
     ----------
     speed : float
-        Typical target speed, m/s, >= 0 (0 for a source that does not move).
+        Typical target speed, m/s, >= 0 (0 for a source that does not move); 0.05
+        by default: a person who calls out and waits shifts by centimetres between
+        calls. The localizer's default is this one (:class:`nlosloc.LocalizeConfig`).
     time_scale : float
         Heading decorrelation time tau, s, > 0; per-axis motion variance
         ``speed^2 tau dt``.
@@ -58,7 +60,7 @@ class FilterConfig:
         A value out of its range.
     """
 
-    speed: float = 0.1
+    speed: float = 0.05
     time_scale: float = 1.0
     eps: float = 1e-6
     min_evidence: float = 1e-12
