@@ -61,7 +61,7 @@ def loss_paths(entries, best_e, near_e, X, Y, edge, b0, l_d, freqs, c):
     use = best_e.copy()
     img_x, img_y = np.full(X.shape, np.nan), np.full(X.shape, np.nan)
     for e_i in np.unique(best_e[best_e >= 0]).tolist():
-        model, on = entries[e_i][3], best_e == e_i
+        model, on = entries[e_i].model, best_e == e_i
         if model is None:
             use[on] = near_e[on]
         elif model[0] == "wall-edge":
@@ -72,7 +72,7 @@ def loss_paths(entries, best_e, near_e, X, Y, edge, b0, l_d, freqs, c):
             img_x[idx[~lit]], img_y[idx[~lit]] = xi[~lit], yi[~lit]
     spec = np.full(X.shape, np.nan)
     for e_i in np.unique(use[use >= 0]).tolist():
-        model, on = entries[e_i][3], use == e_i
+        model, on = entries[e_i].model, use == e_i
         if model is None or model[0] != "specular":
             continue
         _, l_r, px, py = model

@@ -9,9 +9,36 @@ second-order speculars, with the legs the perceived walls block
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from nlosloc.perception.wedge import Wedge
+
+
+class PredictedPath(NamedTuple):
+    """One path a cell would send to the array, predicted over the grid.
+
+    Attributes
+    ----------
+    dt : float or (ny, nx) array
+        Its delay after the diffraction, s.
+    azimuth : float or (ny, nx) array
+        The direction it arrives from at the array, rad, map frame.
+    valid : (ny, nx) bool array
+        The cells for which the path exists (points on their walls, legs unblocked).
+    model : tuple or None
+        What its level is predicted from: ``("specular", L_r, P_x, P_y)``,
+        ``("wall-edge", x'_x, x'_y)``, or None (no level prediction).
+    kind : str
+        ``specular``, ``specular-2``, ``wall-edge`` or ``edge-wall``.
+    """
+
+    dt: object
+    azimuth: object
+    valid: np.ndarray
+    model: tuple | None
+    kind: str
 
 
 def nlos_angle(edge: Wedge, b0: float, x, y):
@@ -125,7 +152,7 @@ def second_order_paths(w1, w2, A, E, X, Y, l_d, c, cfg, others, dts):
     (Borish's image sources). Only the cells whose delay after the diffraction
     lies within 6 sigma of one of the measured ``dts`` (s) are checked for
     validity (both reflection points on their walls, no leg crossing one of
-    ``others``); the rest are invalid. Returns the entries of
+    ``others``); the rest are invalid. Returns :class:`PredictedPath` entries of
     :func:`wall_paths`' form, or none when the walls cannot form such a path.
     """
     a1 = _mirror(A, w2)
@@ -155,7 +182,7 @@ def second_order_paths(w1, w2, A, E, X, Y, l_d, c, cfg, others, dts):
     valid[v[ok]] = True
     az = np.zeros(X.shape)
     az[v] = np.arctan2(p2y - A[1], p2x - A[0])
-    return [(dt, az, valid, ("specular", l_r, None, None), "specular-2")]
+    return [PredictedPath(dt, az, valid, ("specular", l_r, None, None), "specular-2")]
 
 
 def wall_paths(w, A, E, X, Y, r_s, l_d, c, cfg, others=()):
@@ -183,7 +210,7 @@ def wall_paths(w, A, E, X, Y, r_s, l_d, c, cfg, others=()):
     x'_y)``, the cell's image, a source diffracted by the same edge.
     """
     n = w.normal
-    out = []
+    out: list[PredictedPath] = []
 
     # specular: x -> A' (A mirrored) crosses the wall at P
     a_img = _mirror(A, w)
@@ -196,7 +223,7 @@ def wall_paths(w, A, E, X, Y, r_s, l_d, c, cfg, others=()):
         valid[v[blocked]] = False
     l_r = np.hypot(a_img[0] - X, a_img[1] - Y)
     az = np.arctan2(py - A[1], px - A[0])
-    out.append(((l_r - l_d) / c, az, valid, ("specular", l_r, px, py), "specular"))
+    out.append(PredictedPath((l_r - l_d) / c, az, valid, ("specular", l_r, px, py), "specular"))
     # wall then edge: x' (x mirrored) -> E crosses the wall
     side = (X - w.p0[0]) * n[0] + (Y - w.p0[1]) * n[1]
     xi, yi = X - 2 * side * n[0], Y - 2 * side * n[1]
@@ -210,7 +237,7 @@ def wall_paths(w, A, E, X, Y, r_s, l_d, c, cfg, others=()):
         ok2[v[blocked]] = False
     l_rd = np.hypot(E[0] - xi, E[1] - yi)
     out.append(
-        (
+        PredictedPath(
             (l_rd - r_s) / c,
             float(np.arctan2(*(E - A)[::-1])),
             ok2,
@@ -225,5 +252,5 @@ def wall_paths(w, A, E, X, Y, r_s, l_d, c, cfg, others=()):
     if ok3 and (E - w.p0) @ n > 0:
         dt3 = (np.hypot(*(a_img - E)) - np.hypot(*(A - E))) / c
         az3 = float(np.arctan2(qy - A[1], qx - A[0]))
-        out.append((dt3, az3, np.ones(X.shape, bool), None, "edge-wall"))
+        out.append(PredictedPath(dt3, az3, np.ones(X.shape, bool), None, "edge-wall"))
     return out

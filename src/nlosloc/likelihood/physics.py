@@ -237,7 +237,7 @@ def log_physics(
         az_meas, level = arrival[1], levels[j]
         dt = arrival[0] - first_onset
         match = np.full(X.shape, cfg.unexplained)
-        for e_i, (dt_pred, az_pred, valid, _, kind) in enumerate(entries):
+        for e_i, (dt_pred, az_pred, valid, _, kind) in enumerate(entries):  # PredictedPath
             if kind == "edge-wall" and level is not None and level > cfg.edge_wall_max_db:
                 # the diffracted wave reflected once is no stronger than the first
                 # arrival: a much stronger arrival is not this path
