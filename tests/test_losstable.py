@@ -12,6 +12,8 @@ from nlosloc.likelihood.losstable import compute_table, loss_table, table_axes, 
     ("wedge", "theta_deg"), [(2 * np.pi, 200.0), (2 * np.pi, 300.0), (1.5 * np.pi, 235.0)]
 )
 def test_shipped_table_is_btm(wedge, theta_deg):
+    # a drift guard (the shipped file against the code that wrote it), not a physics check:
+    # BTM itself is checked against analytic results in test_btm_physics.py
     theta = np.deg2rad(theta_deg)
     step = np.deg2rad(5.0)
     theta = theta_bins(wedge, step)[np.argmin(np.abs(theta_bins(wedge, step) - theta))]
