@@ -79,18 +79,25 @@ def config_from_dict(cls, data: dict, source: str = "config", prefix: str = ""):
         raise ConfigError(f"{source}: [{prefix.rstrip('.') or 'top'}]: {e}") from None
 
 
-def load_config(cls, path):
-    """Read a TOML file into the frozen dataclass ``cls`` (see :func:`config_from_dict`)."""
+def read_toml(path, error=ConfigError, what: str = "config") -> dict:
+    """The table of a TOML file, or ``error`` with one line naming the file and the problem.
+
+    ``what`` names the kind of file in the message (``no such scene file``).
+    """
     p = Path(path)
     if not p.is_file():
-        raise ConfigError(f"{p}: no such config file")
+        raise error(f"{p}: no such {what} file")
     try:
-        data = tomllib.loads(p.read_text())
+        return tomllib.loads(p.read_text())
     except tomllib.TOMLDecodeError as e:
-        raise ConfigError(f"{p}: malformed TOML: {e}") from None
+        raise error(f"{p}: malformed TOML: {e}") from None
     except UnicodeDecodeError:
-        raise ConfigError(f"{p}: not a text file") from None
-    return config_from_dict(cls, data, str(p))
+        raise error(f"{p}: not a text file") from None
+
+
+def load_config(cls, path):
+    """Read a TOML file into the frozen dataclass ``cls`` (see :func:`config_from_dict`)."""
+    return config_from_dict(cls, read_toml(path), str(path))
 
 
 def config_to_dict(cfg) -> dict:

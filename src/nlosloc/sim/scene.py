@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from nlosloc.configfile import read_toml
 from nlosloc.errors import SceneError
 from nlosloc.sim.geometry import offset_polyline
 from nlosloc.sim.propagation.paths import PathConfig
@@ -384,16 +385,9 @@ def load_scene(spec: str | Path) -> Scene:
     base_dir = Path.cwd()
     p = Path(spec)
     if p.suffix == ".toml" or p.exists():
-        if not p.is_file():
-            raise SceneError(f"{spec}: no such scene file")
+        data = read_toml(p, SceneError, "scene")
         file = str(p)
         base_dir = p.resolve().parent
-        try:
-            data = tomllib.loads(p.read_text())
-        except tomllib.TOMLDecodeError as e:
-            raise SceneError(f"{file}: malformed TOML: {e}") from None
-        except UnicodeDecodeError:
-            raise SceneError(f"{file}: not a text file") from None
     else:
         name, _, pos = spec.partition(":")
         file = f"builtin:{name}"
