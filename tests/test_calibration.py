@@ -316,6 +316,9 @@ def test_fit_residual_is_what_it_reports(default_cal):
     assert np.sqrt(np.mean(err**2)) == pytest.approx(cubic.residual_rms_deg, rel=1e-9)
     assert 0.5 < cubic.residual_rms_deg < 2.0  # a cubic leaves ~1.1 deg here; degree 5 ~0.2
     assert default_cal.residual_rms_deg < 0.5 * cubic.residual_rms_deg
+    # the fit covers exactly the angles and losses it was given
+    assert cubic.angle_range == (a[0], a[-1])
+    assert cubic.loss_range == (loss[0], loss[-1])
 
 
 def test_fit_rejects_non_monotonic_loss(default_cal):

@@ -232,3 +232,43 @@ def test_a_coherent_interferer_makes_no_arrival(chamber_sim):
             assert abs(np.angle(np.exp(1j * (a.azimuth - interferer)))) > np.deg2rad(10.0)
         # and the first arrival is the clean one's
         assert abs(np.degrees(an.first.azimuth - clean[0].first.azimuth)) < 2.0
+
+
+def test_srp_phat_locates_at_the_elevation_it_is_given():
+    from nlosloc.audio.beamform import SrpPhat, unit_vectors
+
+    fs, c = 48000.0, 343.0
+    # a 6-mic ring with every other microphone 8 cm higher: elevation changes the delays
+    ang = np.arange(6) * np.pi / 3
+    mics = np.column_stack([0.05 * np.cos(ang), 0.05 * np.sin(ang), 0.08 * (np.arange(6) % 2)])
+    az, el = np.deg2rad(40.0), np.deg2rad(35.0)
+    u = unit_vectors(np.array([az]), el)[0]
+    s = np.random.default_rng(0).standard_normal(2248)
+    S, f = np.fft.rfft(s), np.fft.rfftfreq(len(s), 1 / fs)
+    # a plane wave from (az, el): microphone m hears it m.u / c early
+    x = np.array([np.fft.irfft(S * np.exp(2j * np.pi * f * (m @ u) / c), len(s)) for m in mics])
+    frames = x[:, 100:2148]
+    finder = SrpPhat(mics, c, 1.0)
+    assert np.degrees(finder.locate(frames, fs, (500.0, 4000.0), elevation=el)) == pytest.approx(
+        40.0, abs=0.2
+    )
+    # taken at the wrong elevation, the same wave points elsewhere
+    wrong = np.degrees(finder.locate(frames, fs, (500.0, 4000.0), elevation=0.0))
+    assert abs(wrong - 40.0) > 5.0
+
+
+def test_smoothed_power_high_pass_is_the_butterworth_response():
+    from nlosloc.audio.events import smoothed_power
+
+    fs = 48000.0
+    t = np.arange(int(2 * fs)) / fs
+    mid = slice(int(0.5 * fs), int(1.5 * fs))  # past the filter's transient
+    for f0, fc in ((50.0, 300.0), (3000.0, 300.0)):
+        x = np.sin(2 * np.pi * f0 * t)[:, None] * np.ones((1, 2))
+        p = smoothed_power(x, fs, 0.05, highpass=fc)
+        # 2nd-order Butterworth high-pass: |H|^2 = (f / fc)^4 / (1 + (f / fc)^4)
+        r = (f0 / fc) ** 4
+        assert np.mean(p[mid]) == pytest.approx(0.5 * r / (1 + r), rel=0.02)
+    # no high-pass: the sine's own power
+    p = smoothed_power(np.sin(2 * np.pi * 50.0 * t)[:, None], fs, 0.05)
+    assert np.mean(p[mid]) == pytest.approx(0.5, rel=1e-3)
