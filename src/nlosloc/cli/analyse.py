@@ -201,7 +201,7 @@ def cmd_inspect(args) -> int:
             tr = None
             if truth is not None and len(truth):
                 tr = truth[int(np.argmin(np.abs(truth[:, 0] - o.t)))][1:3]
-            save_inspection_figure(session, o, args.out / f"event-{k:02d}.png", truth=tr)
+            save_inspection_figure(session, o, args.out / f"event-{k:02d}.{args.format}", truth=tr)
         console.print(f"wrote {len(obs)} figures to {args.out}/")
     return 0
 

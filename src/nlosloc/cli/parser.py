@@ -176,6 +176,7 @@ def build_parser() -> argparse.ArgumentParser:
     i.add_argument("session", type=Path, help="session folder (nlosloc-session/1)")
     i.add_argument("--out", type=Path, default=None, help="folder for the figures (default: none)")
     i.add_argument("--json", type=Path, default=None, help="also write the findings as JSON")
+    i.add_argument("--format", choices=FIGURE_FORMATS, default="png", help="figure file format")
 
     b = sub.add_parser(
         "bench",
