@@ -95,10 +95,20 @@ def srp_phat(Xw, freqs, mics, c, azimuth, elevation=0.0) -> np.ndarray:
     return srp_from_steering(steering(mics, c, freqs, azimuth, elevation), Xw)
 
 
-def steering(mics, c, freqs, azimuth, elevation=0.0) -> np.ndarray:
-    """Steering phases exp(-j 2 pi f r_m . u / c) of directions, ``(D, M, F)``."""
+def plane_wave_advance(mics, c: float, azimuth, elevation=0.0) -> np.ndarray:
+    """How early each microphone hears a plane wave from each direction, ``(D, M)``, s.
+
+    tau_m = r_m . u / c, with ``mics`` ``(M, 3)`` m (robot frame), ``c`` m/s and u
+    the unit vector toward the source (:func:`unit_vectors`): the one delay model
+    every steering vector of the front end is built from.
+    """
     u = unit_vectors(azimuth, elevation).reshape(-1, 3)  # (D, 3)
-    tau = (u @ np.asarray(mics, dtype=float).T) / c  # (D, M): arrival advance of each mic
+    return (u @ np.asarray(mics, dtype=float).T) / c
+
+
+def steering(mics, c, freqs, azimuth, elevation=0.0) -> np.ndarray:
+    """Steering phases exp(-j 2 pi f tau_m) of directions, ``(D, M, F)``."""
+    tau = plane_wave_advance(mics, c, azimuth, elevation)  # (D, M)
     return np.exp(-2j * np.pi * freqs[None, None, :] * tau[:, :, None])
 
 

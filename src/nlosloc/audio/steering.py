@@ -11,10 +11,7 @@ import functools
 
 import numpy as np
 
-from nlosloc.audio.beamform import (
-    steering,
-    unit_vectors,
-)
+from nlosloc.audio.beamform import plane_wave_advance, steering
 
 
 def beam(audio_seg: np.ndarray, fs: float, mics, c: float, azimuth: float, elevation=0.0):
@@ -40,8 +37,7 @@ def delay_phases(mics: tuple, c: float, fs: float, nfft: int, azimuth: float, el
 
     Cached: candidate arrivals come from the same few grid directions.
     """
-    m = np.asarray(mics).reshape(-1, 3)
-    tau = (m @ unit_vectors(azimuth, elevation)) / c  # (M,) advance of each mic
+    tau = plane_wave_advance(np.asarray(mics).reshape(-1, 3), c, azimuth, elevation)[0]  # (M,)
     f = np.fft.rfftfreq(nfft, 1 / fs)
     e = np.exp(-2j * np.pi * f[:, None] * tau[None, :])
     e.flags.writeable = False
@@ -82,8 +78,7 @@ def steering_fmd(mics, c, freqs, step, elevations):
     """Steering ``(F, M, D)`` of the grid at ``freqs`` (see :func:`grid_steering`)."""
     grid = np.arange(0.0, 2 * np.pi, step)
     az2, el2 = np.meshgrid(grid, np.asarray(elevations, dtype=float))
-    u = unit_vectors(az2.ravel(), el2.ravel()).reshape(-1, 3)
-    tau = (u @ np.asarray(mics, dtype=float).T) / c  # (D, M)
+    tau = plane_wave_advance(mics, c, az2.ravel(), el2.ravel())  # (D, M)
     return np.exp(-2j * np.pi * freqs[:, None, None] * tau.T[None, :, :])
 
 
