@@ -128,7 +128,8 @@ def refine_azimuth(Xw, freqs, mics, c, az0: float, step: float, elevation=0.0):
         Radians (not wrapped) and the SRP there.
     """
     m = np.asarray(mics, dtype=float)
-    # srp_phat() on one direction, with the constant parts hoisted
+    # srp_phat() on one direction, with the constant parts hoisted (the delay is
+    # plane_wave_advance's r_m . u / c, written out: this runs ~50 times per arrival)
     phase = -2j * np.pi * np.asarray(freqs, dtype=float)[None, :]
     el = float(np.asarray(elevation, dtype=float))
     ce, se = math.cos(el), math.sin(el)
