@@ -56,3 +56,12 @@ def test_bilinear_reading_is_scipys_regular_grid_interpolator():
     ref = RegularGridInterpolator((xs, ys), v, bounds_error=False, fill_value=None)
     got = _bilinear(xs, ys, v, x, y)
     assert np.max(np.abs(got - ref(np.stack([x, y], axis=-1)))) < 1e-9
+
+
+def test_theta_bins_are_the_multiples_of_the_step_inside_the_open_wedge():
+    # a thin screen at 5 degrees: 185 .. 355 (180 is the shadow boundary, 360 the face)
+    np.testing.assert_allclose(np.rad2deg(theta_bins(2 * np.pi, np.deg2rad(5.0))),
+                               np.arange(185.0, 356.0, 5.0), atol=1e-9)  # fmt: skip
+    # a right-angle corner at 10 degrees: 190 .. 260 (270 is the face)
+    np.testing.assert_allclose(np.rad2deg(theta_bins(1.5 * np.pi, np.deg2rad(10.0))),
+                               np.arange(190.0, 261.0, 10.0), atol=1e-9)  # fmt: skip
