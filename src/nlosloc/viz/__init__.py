@@ -454,10 +454,7 @@ def save_localization_figures(result, folder, truth=None, fmt: str = "png"):
                 robot=robot,
             )
             p = folder / f"likelihood-{k:02d}.{fmt}"
-            fig.tight_layout()
-            fig.savefig(p, dpi=90)
-            plt.close(fig)
-            paths.append(p)
+            paths.append(_save(fig, p))
         if ev.prior is not None and ev.posterior is not None:
             fig, (a, b) = plt.subplots(1, 2, figsize=(11, 5))
             plot_grid_field(
@@ -482,10 +479,7 @@ def save_localization_figures(result, folder, truth=None, fmt: str = "png"):
                 label="belief / its maximum",
             )
             p = folder / f"update-{k:02d}.{fmt}"
-            fig.tight_layout()
-            fig.savefig(p, dpi=90)
-            plt.close(fig)
-            paths.append(p)
+            paths.append(_save(fig, p))
     if result.events:
         ev = result.events[-1]
         tr = None if truth is None or not len(truth) else truth[-1][1:3]
@@ -502,11 +496,18 @@ def save_localization_figures(result, folder, truth=None, fmt: str = "png"):
             label="belief / its maximum",
         )
         p = folder / f"final.{fmt}"
-        fig.tight_layout()
-        fig.savefig(p, dpi=90)
-        plt.close(fig)
-        paths.append(p)
+        paths.append(_save(fig, p))
     return paths
+
+
+def _save(fig, path, dpi: int = 90):
+    """Lay out, write and close a figure; returns ``path``."""
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    return path
 
 
 def _err(ev, tr):
