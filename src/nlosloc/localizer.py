@@ -331,7 +331,6 @@ class Localizer:
         self.events: list[EventResult] = []
         self._growing = _GrowingGrid(session, cfg)
         self._known = np.zeros((0, 2))
-        self._free_now: np.ndarray | None = None
         self._started = False
 
     grid: Grid
@@ -362,28 +361,29 @@ class Localizer:
             self._start(item.t)
         if isinstance(item, EventObservation):
             # the grid grows with the map; a sound event brings the map as known then
-            self._follow_map(item.t, item.occupied)
+            free = self._follow_map(item.t, item.occupied)
             # eq. 1: the belief moves on to the event's time
             with stage(self.timer, "filter"):
-                self.filter.predict(item.t, free=self._free_now)
+                self.filter.predict(item.t, free=free)
             return self._sound(item)
-        self._follow_map(item.t, None)
+        free = self._follow_map(item.t, None)
         with stage(self.timer, "camera predict"):
-            self.filter.predict(item.t, free=self._free_now)
+            self.filter.predict(item.t, free=free)
         return self._camera(item)
 
-    def _follow_map(self, t: float, occupied) -> None:
-        self._free_now = None
+    def _follow_map(self, t: float, occupied) -> np.ndarray | None:
+        """Grow the grid to time ``t``; the new free space if ``occupied`` changed it, else None."""
         with stage(self.timer, "mapping"):
             g = self._growing.at(t)
             if g.extent != self.grid.extent:
                 self.filter.regrid(g, free=free_of(self._known, g), new_cells="typical")
                 self.grid = g
-            if occupied is not None and not np.array_equal(occupied, self._known):
-                self._known = occupied
-                free = free_of(occupied, self.grid)
-                # the map changed; its cells on the grid may not have
-                self._free_now = None if np.array_equal(free, self.filter.free) else free
+            if occupied is None or np.array_equal(occupied, self._known):
+                return None
+            self._known = occupied
+            free = free_of(occupied, self.grid)
+            # the map changed; its cells on the grid may not have
+            return None if np.array_equal(free, self.filter.free) else free
 
     def _camera(self, scan: Scan) -> EventResult:
         # eq. 4: detection / no-detection

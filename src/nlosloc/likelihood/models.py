@@ -49,6 +49,17 @@ class AuditoryModel(Protocol):
         ...
 
 
+def first_arrival_ray(obs: EventObservation, grid: Grid, sigma: float, range_scale: float):
+    """The direct-sound likelihood: a ray from the array along the first arrival.
+
+    ``sigma`` is its direction uncertainty (rad), ``range_scale`` the half-normal
+    range prior along it (m); every model takes a LOS event this way.
+    """
+    assert obs.analysis.first is not None
+    azimuth = obs.analysis.first.azimuth_map
+    return log_direct(grid.xs, grid.ys, obs.origin, azimuth, sigma, range_scale)
+
+
 @dataclass(frozen=True)
 class DirectModel:
     """The first arrival as the direct sound: a ray along its direction (``direct-only``).
@@ -67,13 +78,9 @@ class DirectModel:
 
     def log_likelihood(self, obs, grid, state, belief):
         """A ray from the array along the first arrival (None without an arrival)."""
-        first = obs.analysis.first
-        if first is None:
+        if obs.analysis.first is None:
             return None, state
-        ll = log_direct(
-            grid.xs, grid.ys, obs.origin, first.azimuth_map, self.sigma_direct, self.ray_range_scale
-        )
-        return ll, state
+        return first_arrival_ray(obs, grid, self.sigma_direct, self.ray_range_scale), state
 
 
 @dataclass(frozen=True)
@@ -110,10 +117,7 @@ class PaperModel:
             return None, state
         xs, ys = grid.xs, grid.ys
         if obs.kind == "los":
-            ll = log_direct(
-                xs, ys, obs.origin, an.first.azimuth_map, self.sigma_direct, self.ray_range_scale
-            )
-            return ll, state
+            return first_arrival_ray(obs, grid, self.sigma_direct, self.ray_range_scale), state
         edge = obs.edge
         if edge is None:
             return None, state
@@ -199,15 +203,7 @@ class PhysicsModel:
         if an.first is None:
             return None, edges
         if obs.kind == "los":
-            ll = log_direct(
-                grid.xs,
-                grid.ys,
-                obs.origin,
-                an.first.azimuth_map,
-                self.sigma_direct,
-                self.ray_range_scale,
-            )
-            return ll, edges
+            return first_arrival_ray(obs, grid, self.sigma_direct, self.ray_range_scale), edges
         edge = obs.edge
         if edge is None:
             return None, edges
