@@ -24,7 +24,7 @@ class ResultError(NlosError, ValueError):
 
 
 @dataclass(frozen=True)
-class Estimate:
+class ResultEvent:
     """One event's point estimate as a result file gives it: time s, position m."""
 
     t: float
@@ -33,7 +33,7 @@ class Estimate:
     y: float
 
 
-def read_result(path) -> list[Estimate]:
+def read_result(path) -> list[ResultEvent]:
     """The events of a ``nlosloc-result/1`` file, validated.
 
     Raises
@@ -64,7 +64,7 @@ def read_result(path) -> list[Estimate]:
             if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
                 raise ResultError(f"{p}: events[{k}].{key}: expected a finite number, got {v!r}")
             vals[key] = float(v)
-        out.append(Estimate(vals["t"], str(entry.get("kind", "")), vals["x"], vals["y"]))
+        out.append(ResultEvent(vals["t"], str(entry.get("kind", "")), vals["x"], vals["y"]))
     return out
 
 
@@ -74,7 +74,7 @@ def errors_against_truth(estimates, truth: np.ndarray, window: float = 0.1) -> l
     Parameters
     ----------
     estimates : sequence with ``t``, ``x``, ``y``
-        Event estimates (:class:`Estimate`, or the localizer's ``EventResult``).
+        Event estimates (:class:`ResultEvent`, or the localizer's ``EventResult``).
     truth : (N, 3) array
         Rows ``t, x, y`` of ``truth.csv`` (emission time s, position m).
     window : float
