@@ -13,7 +13,34 @@ from simcache import simulated_copy as _sim
 
 
 def test_suites_have_their_cases():
-    assert suite_names() == ("chamber", "corridor", "corridor-target", "noisy", "los", "rooms")
+    assert suite_names() == (
+        "chamber",
+        "corridor",
+        "corridor-target",
+        "noisy",
+        "los",
+        "rooms",
+        "sources",
+        "arrays",
+        "pra-reverb",
+        "fullwave",
+    )
+    src = suite_cases("sources")
+    assert len(src) == 45
+    assert {c.source for c in src} == {
+        "ricker:1000",
+        "gabor:1000:2",
+        "voice",
+        "clap",
+        None,
+    }
+    assert sum(c.mems for c in src) == 9
+    arr = suite_cases("arrays")
+    assert len(arr) == 100
+    assert {c.sample_rate for c in arr} == {16000.0, 48000.0}
+    assert {c.array for c in arr} == {"square-32", "square-46", "ring6-46", "uma8", "ring8-49"}
+    assert len(suite_cases("pra-reverb")) >= 20
+    assert suite_cases("fullwave") == []  # no data folder: no case
     assert [c.seed for c in suite_cases("corridor-target")] == list(range(10))
     assert all(c.target is None for c in suite_cases("corridor-target"))
     assert len(suite_cases("chamber")) == 27
@@ -30,6 +57,20 @@ def test_case_moves_the_target_and_raises_the_noise():
     assert sc.seed == 3
     assert [tuple(e.position[:2]) for e in sc.events] == [(6.6, 4.0)] * len(base.events)
     assert sc.noise_rms == pytest.approx(base.noise_rms * 10**0.5)
+
+
+def test_case_changes_the_source_array_rate_and_channels():
+    sc = case_scene(Case("sources", "chamber:4", 0, source="gabor:1000:2"))
+    assert (sc.source.signal, sc.source.frequency, sc.source.cycles) == ("gabor", 1000.0, 2.0)
+    sc = case_scene(Case("arrays", "rooms:0", 0, array="uma8", sample_rate=16000.0, mems=True))
+    assert sc.array.shape == (7, 3)
+    assert sc.sample_rate == 16000.0
+    assert sc.channels.gain_db_std == 0.5
+    assert Case("arrays", "chamber:2", 0, array="uma8", sample_rate=16000.0, mems=True).name == (
+        "chamber:2@0 uma8 16 kHz MEMS"
+    )
+    with pytest.raises(ValueError, match="case source"):
+        case_scene(Case("sources", "chamber:4", 0, source="ricker"))
 
 
 @pytest.mark.parametrize(("k", "angle"), [(1, -20.0), (4, 20.0), (8, 65.0)])
@@ -164,3 +205,76 @@ def test_bench_cli_checks_outputs_before_running(tmp_path, capsys):
     assert "no such folder" in capsys.readouterr().err
     assert main(["bench", "--only", "suites", "--plots", str(afile)]) == 2
     assert "not a folder" in capsys.readouterr().err
+
+
+def _arrival(onset, azimuth, snr=20.0):
+    from nlosloc.audio.arrivals import Arrival
+
+    return Arrival(onset, azimuth, None, 0.9, 1.0, snr)
+
+
+def test_paths_are_scored_against_the_arrivals_resolved():
+    from types import SimpleNamespace
+
+    from nlosloc.bench.arrivals import score_paths, summarize_paths
+    from nlosloc.bench.recording import EventTruth, TruePath
+
+    paths = [
+        TruePath("diffraction", 1.010, 0.5, 3.4, 1),
+        TruePath("reflection", 1.013, 2.0, 4.5, 1),
+        TruePath("reflection", 1.016, -1.0, 5.5, 1),
+        TruePath("reflection", 1.0165, 1.0, 5.6, 2),  # second order: never scored
+    ]
+    truth = [EventTruth(1.0, 3.0, 2.0, False, 40.0, paths)]
+    yaw = 0.25
+    # first arrival 0.1 ms late, 2 degrees off; the second 0.2 ms late; the third not resolved
+    arrivals = [
+        _arrival(1.0101, 0.5 - yaw + np.deg2rad(2.0)),
+        _arrival(1.0132, 2.0 - yaw),
+        _arrival(1.030, 2.5),  # nothing true there
+    ]
+    an = SimpleNamespace(t=1.0101, pose=np.array([0.0, 0.0, yaw]), arrivals=arrivals)
+    rows = score_paths(truth, [an])
+    assert [(r.path, r.found, r.rank) for r in rows] == [(0, True, 0), (1, True, 1), (2, False, -1)]
+    assert rows[0].onset_error_ms == pytest.approx(0.1)
+    assert rows[0].direction_error_deg == pytest.approx(2.0)
+    assert rows[1].dt_error_ms == pytest.approx(0.1)
+    assert rows[1].onset_error_ms == pytest.approx(0.2)
+    s = summarize_paths(rows)
+    assert s["first diffracted"]["found"] == 1
+    assert s["later specular"] == pytest.approx(
+        {
+            "n": 2,
+            "found": 1,
+            "onset_bias_ms": 0.2,
+            "onset_spread_ms": 0.0,
+            "dt_error_ms": 0.1,
+            "direction_error_deg": 0.0,
+        },
+        nan_ok=True,
+    )
+    # an event the front end missed: every path missed
+    assert not any(r.found for r in score_paths(truth, []))
+
+
+def test_a_crashing_method_is_reported_and_its_clicks_missed(monkeypatch):
+    import nlosloc.localizer as loc
+
+    real = loc.localize
+
+    def flaky(session, cfg, **kw):
+        if cfg.method == "paper":
+            raise ValueError("theta_s is outside the open wedge")
+        return real(session, cfg, **kw)
+
+    monkeypatch.setattr(loc, "localize", flaky)
+    r = run_case(Case("los", "los", 0, (3.0, 0.5)), methods=("physics", "paper"), doa=False)
+    assert r["timing"]["paper"]["error"] == "ValueError: theta_s is outside the open wedge"
+    assert {e["method"] for e in r["events"]} == {"physics"}
+    s = summarize([r])["suites"]["los"]["methods"]
+    assert s["paper"]["crashed_cases"] == 1
+    assert s["paper"]["missed_clicks"] == 3
+    assert s["physics"]["crashed_cases"] == 0
+    assert s["physics"]["missed_clicks"] == 0
+    assert r["arrivals"]
+    assert r["arrivals"][0]["found"]

@@ -113,3 +113,165 @@ def summarize(scores: list[ArrivalScore]) -> dict:
             "snr_min_db": float(np.min([x.snr_db for x in ok])) if len(ok) else np.nan,
         }
     return out
+
+
+@dataclass(frozen=True)
+class PathScore:
+    """One true path of a click against the arrivals the front end found.
+
+    Attributes
+    ----------
+    click : int
+        Index of the click among the recording's truths.
+    path : int
+        Rank of the true path by arrival time (0 = the first arrival).
+    kind, family : str
+        The true path's kind and family (``direct``, ``diffracted``, ``specular``).
+    found : bool
+        Whether a detected arrival was matched to it.
+    rank : int
+        Rank of that detected arrival (-1 when not found).
+    onset_error_ms : float
+        Detected onset minus the true arrival time, ms (its mean over paths is
+        the onset bias, which depends on where a pulse is said to arrive).
+    dt_error_ms : float
+        Error of the delay after the first arrival, detected minus true, ms
+        (NaN for the first path).
+    direction_error_deg : float
+        Detected minus true azimuth, map frame, degrees.
+    snr_db : float
+    """
+
+    click: int
+    path: int
+    kind: str
+    family: str
+    found: bool
+    rank: int
+    onset_error_ms: float
+    dt_error_ms: float
+    direction_error_deg: float
+    snr_db: float
+
+
+def score_paths(
+    truths,
+    analyses,
+    max_order: int = 1,
+    time_tol: float = 1.5e-3,
+    angle_tol: float = np.deg2rad(25.0),
+    window: float = 0.1,
+) -> list[PathScore]:
+    """Score detected arrivals against the true paths of every click.
+
+    A click is paired with the detected event whose first onset is nearest to
+    its first true arrival (within ``window`` s after the emission). The first
+    detected arrival is matched to the first true path; every later one to the
+    unmatched true path of order <= ``max_order`` nearest in delay after the
+    first (within ``time_tol`` s) and direction (within ``angle_tol`` rad), so a
+    path counts as found only when an arrival of its own was resolved.
+
+    Parameters
+    ----------
+    truths : list of nlosloc.bench.recording.EventTruth
+    analyses : list of nlosloc.audio.frontend.EventAnalysis
+    max_order : int
+        Highest order of the true paths a later arrival may be matched to (and
+        that count as missed otherwise); the first path counts at any order.
+    time_tol, angle_tol : float
+        Matching tolerances, s and rad.
+    window : float
+        s.
+
+    Returns
+    -------
+    list of PathScore
+        One per scored true path (the first path, and those of order <= ``max_order``).
+    """
+    out = []
+    used: set[int] = set()
+    for k, tr in enumerate(truths):
+        paths = sorted(tr.paths, key=lambda p: p.time)
+        if not paths:
+            continue
+        cand = [
+            (i, a) for i, a in enumerate(analyses) if i not in used and tr.t <= a.t <= tr.t + window
+        ]
+        i_an, an = min(cand, key=lambda x: abs(x[1].t - paths[0].time), default=(None, None))
+        scored = [0] + [i for i, p in enumerate(paths[1:], 1) if p.order <= max_order]
+        match: dict[int, tuple[int, object]] = {}
+        if an is not None and an.arrivals:
+            used.add(i_an)
+            yaw = float(an.pose[2])
+            match[0] = (0, an.arrivals[0])
+            t0 = an.arrivals[0].onset
+            for j, a in enumerate(an.arrivals[1:], 1):
+                az = a.azimuth + yaw
+                best, cost = None, np.inf
+                for i in scored[1:]:
+                    if i in match:
+                        continue
+                    dt = abs((a.onset - t0) - (paths[i].time - paths[0].time))
+                    da = abs(wrap_angle(az - paths[i].azimuth))
+                    if dt <= time_tol and da <= angle_tol and dt / time_tol + da / angle_tol < cost:
+                        best, cost = i, dt / time_tol + da / angle_tol
+                if best is not None:
+                    match[best] = (j, a)
+        for i in scored:
+            p = paths[i]
+            if i not in match:
+                out.append(PathScore(k, i, p.kind, p.family, False, -1, *(np.nan,) * 4))
+                continue
+            j, a = match[i]
+            dt = (
+                np.nan
+                if i == 0 or 0 not in match
+                else 1e3 * ((a.onset - match[0][1].onset) - (p.time - paths[0].time))
+            )
+            az = a.azimuth + float(an.pose[2])
+            out.append(
+                PathScore(
+                    k,
+                    i,
+                    p.kind,
+                    p.family,
+                    True,
+                    j,
+                    1e3 * (a.onset - p.time),
+                    float(dt),
+                    float(np.degrees(wrap_angle(az - p.azimuth))),
+                    float(a.snr_db),
+                )
+            )
+    return out
+
+
+def summarize_paths(rows) -> dict:
+    """Per path family and rank (first arrival or later): found, onset bias/spread, errors.
+
+    ``rows`` are :class:`PathScore` or their dicts. Onset bias is the median
+    onset error, spread its robust standard deviation (1.4826 MAD), both ms;
+    Δt and direction errors are medians of the absolute values (ms, degrees).
+    """
+    rows = [r if isinstance(r, dict) else r.__dict__ for r in rows]
+    out = {}
+    for first in (True, False):
+        for fam in ("direct", "diffracted", "specular"):
+            g = [r for r in rows if r["family"] == fam and (r["path"] == 0) == first]
+            if not g:
+                continue
+            ok = [r for r in g if r["found"]]
+            on = np.array([r["onset_error_ms"] for r in ok])
+            dt = np.array([r["dt_error_ms"] for r in ok if np.isfinite(r["dt_error_ms"])])
+            da = np.array([r["direction_error_deg"] for r in ok])
+            med = float(np.median(on)) if len(on) else np.nan
+            spread = float(1.4826 * np.median(np.abs(on - med))) if len(on) else np.nan
+            out[("first " if first else "later ") + fam] = {
+                "n": len(g),
+                "found": len(ok),
+                "onset_bias_ms": med,
+                "onset_spread_ms": spread,
+                "dt_error_ms": float(np.median(np.abs(dt))) if len(dt) else np.nan,
+                "direction_error_deg": float(np.median(np.abs(da))) if len(da) else np.nan,
+            }
+    return out

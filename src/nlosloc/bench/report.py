@@ -103,12 +103,17 @@ def summarize(
         suites.setdefault(r["case"]["suite"], []).append(r)
     out = {"suites": {}, "timing": _timing(results)}
     for name, rs in suites.items():
-        methods = sorted({e["method"] for r in rs for e in r["events"]}, key=_method_order)
+        methods = sorted({m for r in rs for m in r["timing"]}, key=_method_order)
         per = {}
         for m in methods:
             rows = [e for r in rs for e in r["events"] if e["method"] == m]
             clicks = sum(r["clicks"] for r in rs)
-            found = {(i, e["click"]) for i, r in enumerate(rs) for e in r["events"]}
+            found = {
+                (i, e["click"])
+                for i, r in enumerate(rs)
+                for e in r["events"]
+                if e["method"] == m
+            }
             found = {x for x in found if x[1] is not None}
             nlos = [e for e in rows if e["truth_los"] is False]
             per[m] = {
@@ -118,6 +123,7 @@ def summarize(
                 "last_click": _stats(_last_click(rs, m)),
                 "clicks": clicks,
                 "missed_clicks": clicks - len(found),
+                "crashed_cases": sum("error" in r["timing"].get(m, {}) for r in rs),
                 "gross_fraction": float(np.mean([e["error_m"] > 1.0 for e in rows]))
                 if rows
                 else float("nan"),
@@ -175,6 +181,8 @@ def _timing(results: list[dict]) -> dict:
     acc: dict = {}
     for r in results:
         for m, t in r["timing"].items():
+            if "error" in t:
+                continue
             a = acc.setdefault(m, {"events": 0, "frames": 0, "total_s": 0.0, "stages": {}})
             a["events"] += t["events"]
             a["frames"] += t["frames"]

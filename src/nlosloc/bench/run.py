@@ -35,7 +35,9 @@ from nlosloc.bench.report import (
 )
 
 
-def bench_suites(suites, quick: bool = False, jobs: int = 1, dask=None, progress=None) -> dict:
+def bench_suites(
+    suites, quick: bool = False, jobs: int = 1, dask=None, progress=None, data=None
+) -> dict:
     """Run the suites' cases and summarise them.
 
     Parameters
@@ -50,18 +52,29 @@ def bench_suites(suites, quick: bool = False, jobs: int = 1, dask=None, progress
         Run the cases on this Dask cluster instead.
     progress : callable, optional
         ``progress(done, total)`` per case.
+    data : Path, optional
+        Folder of recorded sessions with truth for the ``fullwave`` suite; the
+        suite is skipped (with a line in ``skipped``) when it is None or absent.
 
     Returns
     -------
     dict
-        ``results`` (one per case, in order) and ``summary``.
+        ``results`` (one per case, in order), ``summary`` and ``skipped``
+        (one line per suite left out, and why).
     """
+    from pathlib import Path
+
     from nlosloc.bench.parallel import run_map
     from nlosloc.bench.suites import run_case, suite_cases
 
-    cases = [c for s in suites for c in suite_cases(s, quick)]
+    skipped = []
+    if "fullwave" in suites and (data is None or not Path(data).exists()):
+        why = "no --data folder given" if data is None else f"no such folder {data}"
+        skipped.append(f"fullwave: skipped, {why} (the dev set is ../shared/fullwave)")
+        data = None
+    cases = [c for s in suites for c in suite_cases(s, quick, data=data)]
     results = run_map(run_case, cases, jobs=jobs, dask=dask, progress=progress)
-    return {"results": results, "summary": summarize(results)}
+    return {"results": results, "summary": summarize(results), "skipped": skipped}
 
 
 def _session_stage_ms(session, cfg, repeat: int = 5) -> dict:

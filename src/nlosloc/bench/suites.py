@@ -15,20 +15,29 @@ Suites (:func:`suite_cases`):
   in the other arm;
 * ``noisy``: the chamber positions with the noise 10 dB higher;
 * ``los``: targets in plain view (the ``los`` scene moved about, and chamber 1);
-* ``rooms``: procedurally generated rooms (:mod:`nlosloc.bench.rooms`).
+* ``rooms``: procedurally generated rooms (:mod:`nlosloc.bench.rooms`);
+* ``sources``: band-limited pulses, a voiced call, a clap, MEMS channels;
+* ``arrays``: the commodity layouts (:mod:`nlosloc.arrays`) at 16 and 48 kHz;
+* ``pra-reverb``: reverberant non-convex rooms rendered by pyroomacoustics
+  (:mod:`nlosloc.bench.prareverb`), the target reached by reflections only;
+* ``fullwave``: sessions with truth read from a folder, such as the full-wave
+  dev set (:mod:`nlosloc.bench.fullwave`).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
 
+from nlosloc.arrays import preset, preset_names
 from nlosloc.bench.catalog import resolve_scene
-from nlosloc.sim.scene import Event, Scene
+from nlosloc.bench.recording import EventTruth, Recording, TruePath, turn_angle_deg
+from nlosloc.sim.channels import mems_channels
+from nlosloc.sim.scene import Event, Scene, SourceConfig
 from nlosloc.sim.simulate import simulate
 
 if TYPE_CHECKING:
@@ -51,6 +60,16 @@ class Case:
         Moves the target (every event) to this plan position, m.
     noise_db : float
         Raises the microphone noise by this much, dB (the SNR falls by as much).
+    source : str or None
+        Replaces the pulse: ``ricker:F`` (Hz), ``gabor:F:CYCLES``, ``voice``,
+        ``clap`` or ``clicker``.
+    array : str or None
+        Replaces the array by a commodity layout (:func:`nlosloc.arrays.preset`).
+    sample_rate : float or None
+        Replaces the sample rate, Hz.
+    mems : bool
+        Gives the microphones the spread of real MEMS parts
+        (:func:`nlosloc.sim.channels.mems_channels`).
     """
 
     suite: str
@@ -58,6 +77,10 @@ class Case:
     seed: int = 0
     target: tuple | None = None
     noise_db: float = 0.0
+    source: str | None = None
+    array: str | None = None
+    sample_rate: float | None = None
+    mems: bool = False
 
     @property
     def name(self) -> str:
@@ -67,16 +90,39 @@ class Case:
             s += f" ({self.target[0]:.1f}, {self.target[1]:.1f})"
         if self.noise_db:
             s += f" +{self.noise_db:.0f} dB noise"
+        for label in (self.source, self.array):
+            if label is not None:
+                s += f" {label}"
+        if self.sample_rate is not None:
+            s += f" {self.sample_rate / 1000:g} kHz"
+        if self.mems:
+            s += " MEMS"
         return s
 
 
 def suite_names() -> tuple[str, ...]:
     """The suites, in the order they are run."""
-    return ("chamber", "corridor", "corridor-target", "noisy", "los", "rooms")
+    return (
+        "chamber",
+        "corridor",
+        "corridor-target",
+        "noisy",
+        "los",
+        "rooms",
+        "sources",
+        "arrays",
+        "pra-reverb",
+        "fullwave",
+    )
 
 
-def suite_cases(name: str, quick: bool = False) -> list[Case]:
-    """The cases of suite ``name`` (``quick``: a small subset for smoke runs)."""
+def suite_cases(name: str, quick: bool = False, data=None) -> list[Case]:
+    """The cases of suite ``name`` (``quick``: a small subset for smoke runs).
+
+    ``data`` is the folder of recorded sessions with truth for ``fullwave``
+    (:func:`nlosloc.bench.fullwave.session_dirs`); without it that suite has
+    no case.
+    """
     seeds = (0,) if quick else (0, 1, 2)
     if name == "chamber":
         return [Case("chamber", f"chamber:{k}", s) for k in range(1, 10) for s in seeds]
@@ -97,7 +143,52 @@ def suite_cases(name: str, quick: bool = False) -> list[Case]:
         return cases + [Case("los", "chamber:1", s) for s in seeds]
     if name == "rooms":
         return [Case("rooms", f"rooms:{i}", 0) for i in range(8 if quick else 50)]
+    if name == "sources":
+        return _source_cases(quick)
+    if name == "arrays":
+        return _array_cases(quick)
+    if name == "pra-reverb":
+        from nlosloc.bench.prareverb import pra_cases
+
+        return [Case("pra-reverb", f"pra:{i}") for i in pra_cases(quick)]
+    if name == "fullwave":
+        if data is None:
+            return []
+        from nlosloc.bench.fullwave import session_dirs
+
+        dirs = session_dirs(data)
+        return [Case("fullwave", f"fullwave:{d}") for d in dirs[: 3 if quick else None]]
     raise ValueError(f"suite: expected one of {', '.join(suite_names())}, got {name!r}")
+
+
+def _source_cases(quick: bool) -> list[Case]:
+    """Pulses of other shapes and bands, and real MEMS channels, on the chamber and corridor.
+
+    A Ricker at 1 kHz (0.3–2.5 kHz), a 1 kHz Gabor pulse of 2 cycles
+    (band-limited to about 2.2 kHz), a voiced call (300–3400 Hz), a hand clap,
+    and the clicker heard through a MEMS array's gain, phase and self-noise.
+    """
+    sources = ("ricker:1000", "gabor:1000:2", "voice", "clap")
+    specs = ["chamber:2", "chamber:5", "chamber:8", "corridor"]
+    if not quick:
+        specs += ["chamber:3", "chamber:4", "chamber:6", "chamber:7", "chamber:9"]
+    cases = [Case("sources", sp, 0, source=src) for src in sources for sp in specs]
+    return cases + [Case("sources", sp, 0, mems=True) for sp in specs]
+
+
+def _array_cases(quick: bool) -> list[Case]:
+    """The commodity layouts at 16 and 48 kHz, with MEMS channels, on the chamber and rooms."""
+    specs = ["chamber:2", "chamber:5", "chamber:8", "rooms:0"]
+    if not quick:
+        specs += ["chamber:4", "chamber:6", "chamber:9", "rooms:1", "rooms:2", "rooms:3"]
+    layouts = [p for p in preset_names() if p != "ring8-100"]
+    rates = (16000.0, 48000.0)
+    return [
+        Case("arrays", sp, 0, array=a, sample_rate=fs, mems=True)
+        for a in layouts[: 2 if quick else None]
+        for fs in rates
+        for sp in specs
+    ]
 
 
 def case_scene(case: Case) -> Scene:
@@ -109,44 +200,80 @@ def case_scene(case: Case) -> Scene:
         scene = dataclasses.replace(scene, events=events)
     if case.noise_db:
         scene = dataclasses.replace(scene, noise_rms=scene.noise_rms * 10 ** (case.noise_db / 20))
+    if case.source is not None:
+        scene = dataclasses.replace(scene, source=_source(case.source, scene.source.level))
+    if case.array is not None:
+        height = float(np.mean(scene.array[:, 2]))
+        scene = dataclasses.replace(scene, array=preset(case.array, height))
+    if case.sample_rate is not None:
+        scene = dataclasses.replace(scene, sample_rate=float(case.sample_rate))
+    if case.mems:
+        scene = dataclasses.replace(scene, channels=mems_channels())
     return scene
 
 
-@dataclass
-class EventTruth:
-    """What a click really was, seen from the array centre."""
-
-    t: float
-    x: float
-    y: float
-    los: bool
-    nlos_angle_deg: float
-    paths: list = field(default_factory=list, repr=False)
+def _source(spec: str, level: float) -> SourceConfig:
+    """A source from ``ricker:F``, ``gabor:F:CYCLES``, ``voice``, ``clap`` or ``clicker``."""
+    name, *args = spec.split(":")
+    if name == "ricker" and len(args) == 1:
+        return SourceConfig("ricker", frequency=float(args[0]), level=level)
+    if name == "gabor" and len(args) == 2:
+        return SourceConfig("gabor", frequency=float(args[0]), cycles=float(args[1]), level=level)
+    if name in ("voice", "clap", "clicker") and not args:
+        return SourceConfig(name, level=level)
+    raise ValueError(
+        f"case source: expected ricker:F, gabor:F:CYCLES, voice, clap or clicker, got {spec!r}"
+    )
 
 
 def event_truths(sim) -> list[EventTruth]:
-    """LOS or not, and the NLOS angle, of every simulated click.
+    """LOS or not, the NLOS angle and the true paths of every simulated click.
 
     The NLOS angle is how far the target lies past the shadow boundary of the
     edge its earliest diffracted path goes over, seen from the array centre:
-    the turning angle of the path at the edge, positive in the shadow and
-    negative (the same angle, on the lit side) when the direct path is open.
-    NaN when no edge diffracts toward the array (or, in view, none within 90°).
+    the turning angle of the path at its edges (summed over both for an
+    edge-to-edge path), positive in the shadow and negative (the same angle,
+    on the lit side) when the direct path is open. NaN when no edge diffracts
+    toward the array (or, in view, none within 90 degrees). Floor and ceiling
+    paths are left out of the paths.
     """
+    c = sim.scene.speed_of_sound
     out = []
     for rec in sim.events:
         paths = sorted(rec.centre_paths, key=lambda p: p.length)
         los = bool(paths) and paths[0].kind == "direct"
-        diff = next((p for p in paths if p.kind == "diffraction"), None)
+        diff = next((p for p in paths if p.kind.startswith("diffraction") and not p.faces), None)
         angle = float("nan")
         if diff is not None:
-            t, e, a = diff.points[0], diff.points[1], diff.points[-1]
-            turn = np.arctan2(*(t - e)[::-1]) - np.arctan2(*(e - a)[::-1])
-            angle = float(np.degrees(abs(np.angle(np.exp(1j * turn)))))
+            pts = diff.points[::-1]  # array -> edges -> target
+            angle = sum(turn_angle_deg(*pts[i - 1 : i + 2]) for i in range(1, len(pts) - 1))
             # in view, an edge far off to the side says nothing of an angle to it
             angle = (-angle if angle <= 90.0 else float("nan")) if los else angle
-        out.append(EventTruth(rec.t, float(rec.source[0]), float(rec.source[1]), los, angle))
+        true_paths = [
+            TruePath(p.kind, rec.t + p.delay(c), p.azimuth(), p.length, p.order)
+            for p in paths
+            if p.vertical == "none"
+        ]
+        out.append(
+            EventTruth(rec.t, float(rec.source[0]), float(rec.source[1]), los, angle, true_paths)
+        )
     return out
+
+
+def case_recording(case: Case) -> Recording:
+    """The session of a case with its truth: simulated, read or rendered by a peer."""
+    if case.spec.startswith("fullwave:"):
+        from pathlib import Path
+
+        from nlosloc.bench.fullwave import read_recording
+
+        return read_recording(Path(case.spec.removeprefix("fullwave:")))
+    if case.spec.startswith("pra:"):
+        from nlosloc.bench.prareverb import pra_recording
+
+        return pra_recording(int(case.spec.removeprefix("pra:")))
+    sim = simulate(case_scene(case))
+    return Recording(sim.session, event_truths(sim), sim=sim)
 
 
 def _doa_rows(sim, analyses, window: float = 2e-3) -> list[dict]:
@@ -197,7 +324,7 @@ def _same_event(score, k: int, an, sim) -> bool:
 
 
 def run_case(case: Case, methods=None, doa: bool = True) -> dict:
-    """Simulate a case once and measure every method on it.
+    """Make (or read) a case's recording once and measure every method on it.
 
     Parameters
     ----------
@@ -213,24 +340,27 @@ def run_case(case: Case, methods=None, doa: bool = True) -> dict:
         ``case`` (its fields and name), ``events`` (rows: method, t, error_m,
         decided kind, truth los and NLOS angle, first-arrival SNR), ``clicks``,
         ``timing`` per method (seconds per stage with call counts, frames,
-        events, total), ``doa`` rows and ``simulate_s``.
+        events, total), ``doa`` rows, ``arrivals`` (the first arrivals scored
+        against the true paths, :func:`nlosloc.bench.arrivals.score_paths`),
+        ``meta`` of the recording and ``simulate_s`` (time to make it).
     """
+    from nlosloc.bench.arrivals import score_paths
     from nlosloc.localizer import METHODS, LocalizeConfig, localize
     from nlosloc.observe import observe_session
     from nlosloc.timing import StageTimer
 
     methods = METHODS if methods is None else tuple(methods)
     t0 = time.perf_counter()
-    sim = simulate(case_scene(case))
+    recording = case_recording(case)
     sim_s = time.perf_counter() - t0
-    truths = event_truths(sim)
+    session, truths = recording.session, recording.truths
     rows, timing, analyses = [], {}, None
-    frames = sum(sc.detections is not None for sc in sim.session.scans)
+    frames = sum(sc.detections is not None for sc in session.scans)
     # the front end and perception do not depend on the method: once, shared by all
     shared = StageTimer()
     cfg0 = LocalizeConfig()
     t = time.perf_counter()
-    observations = observe_session(sim.session, cfg0.observe, timer=shared)
+    observations = observe_session(session, cfg0.observe, timer=shared)
     observe_s = time.perf_counter() - t
     for method in methods:
         timer = StageTimer()
@@ -238,12 +368,16 @@ def run_case(case: Case, methods=None, doa: bool = True) -> dict:
             timer.seconds[stage] = shared.seconds[stage]
             timer.calls[stage] = shared.calls[stage]
         t = time.perf_counter()
-        res = localize(
-            sim.session,
-            dataclasses.replace(cfg0, method=method),
-            timer=timer,
-            observed=observations,
-        )
+        try:
+            res = localize(
+                session,
+                dataclasses.replace(cfg0, method=method),
+                timer=timer,
+                observed=observations,
+            )
+        except Exception as e:  # a crash is a result to report (its clicks count as missed)
+            timing[method] = {"error": f"{type(e).__name__}: {e}", "frames": frames}
+            continue
         total = time.perf_counter() - t + observe_s
         timing[method] = {
             "total_s": total,
@@ -275,7 +409,9 @@ def run_case(case: Case, methods=None, doa: bool = True) -> dict:
         "truth": [dataclasses.asdict(t) | {"paths": None} for t in truths],
         "events": rows,
         "timing": timing,
-        "doa": _doa_rows(sim, analyses or []) if doa else [],
+        "doa": _doa_rows(recording.sim, analyses or []) if doa and recording.sim else [],
+        "arrivals": [dataclasses.asdict(r) for r in score_paths(truths, analyses or [])],
+        "meta": recording.meta,
         "simulate_s": sim_s,
     }
 

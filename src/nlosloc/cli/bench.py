@@ -55,7 +55,12 @@ def cmd_bench(args) -> int:
             if part == "suites":
                 try:
                     r = benchrun.bench_suites(
-                        suites, args.quick, jobs=args.jobs, dask=args.dask, progress=tick
+                        suites,
+                        args.quick,
+                        jobs=args.jobs,
+                        dask=args.dask,
+                        progress=tick,
+                        data=args.data,
                     )
                 except JobError as e:
                     if isinstance(e.__cause__, NlosError):
@@ -72,6 +77,9 @@ def cmd_bench(args) -> int:
             else:
                 r = bench.bench_doa(progress=tick)
         results[part] = r
+        for line in r.get("skipped", []) if isinstance(r, dict) else []:
+            console.print(line)
+            md += [f"_{line}_", ""]
         made = (
             benchrun.tables(part, r)
             if part in ("suites", "speed", "crosscheck")

@@ -182,8 +182,9 @@ def build_parser() -> argparse.ArgumentParser:
         "bench",
         help="measure accuracy and speed against baselines and peers",
         description="suites: localization error per sound event of physics, paper, "
-        "direct-only and visual-only on the same simulated sessions (chamber, corridor, noisy, "
-        "los, rooms), LOS/NLOS decisions, direction of arrival beside the Cramér-Rao bound and "
+        "direct-only and visual-only on the same sessions (chamber, corridor, noisy, los, "
+        "rooms, sources, arrays, pra-reverb, fullwave), LOS/NLOS decisions, direction of "
+        "arrival beside the Cramér-Rao bound and "
         "pyroomacoustics' SRP / NormMUSIC, time per stage. speed: time per stage per sound "
         "event and camera frame as the grid (8-24 m) and the array (4-16 mics) grow, with "
         "peak memory. crosscheck: our image sources against pyroomacoustics' ISM. simulate: "
@@ -192,7 +193,8 @@ def build_parser() -> argparse.ArgumentParser:
         "For the speed targets, run on one core: taskset -c 0 nlosloc bench ...",
         epilog="examples:\n  nlosloc bench --json bench.json --markdown bench.md --plots figs\n"
         "  nlosloc bench --only suites --suites chamber,rooms --jobs 2\n"
-        "  nlosloc bench --only suites --dask tcp://scheduler:8786",
+        "  nlosloc bench --only suites --dask tcp://scheduler:8786\n"
+        "  nlosloc bench --only suites --suites fullwave --data ../shared/fullwave",
         formatter_class=_Formatter,
     )
     b.add_argument(
@@ -205,6 +207,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--suites",
         default=None,
         help="comma-separated suites for the suites part (default: all)",
+    )
+    b.add_argument(
+        "--data",
+        type=Path,
+        default=None,
+        help="folder of recorded sessions with truth for the fullwave suite "
+        "(e.g. ../shared/fullwave); the suite is skipped without it",
     )
     b.add_argument("--quick", action="store_true", help="a small subset of every suite")
     b.add_argument("--jobs", type=int, default=1, help="cases run in parallel (default 1)")

@@ -16,8 +16,10 @@ from pathlib import Path
 
 import numpy as np
 
+from nlosloc.arrays import preset, preset_names
 from nlosloc.configfile import read_toml
 from nlosloc.errors import SceneError
+from nlosloc.sim.channels import ChannelConfig
 from nlosloc.sim.geometry import offset_polyline
 from nlosloc.sim.propagation.paths import PathConfig
 from nlosloc.sim.propagation.render import RenderConfig
@@ -166,7 +168,8 @@ class SourceConfig:
     Attributes
     ----------
     signal : str
-        ``clicker``, ``ricker``, ``gabor`` or ``wav``.
+        ``clicker``, ``ricker``, ``gabor``, ``voice`` (a call in the 300–3400 Hz
+        band), ``clap`` or ``wav``.
     frequency : float
         Centre frequency for ``ricker`` and ``gabor``, Hz.
     cycles : float
@@ -223,6 +226,8 @@ class Scene:
         Microphone self-noise, Pa RMS (white, independent per channel).
     positions : (P, 2) array
         Numbered target positions of the scene (1-based in names), metres.
+    channels : ChannelConfig
+        Gain, phase and self-noise spread of the microphones (ideal by default).
     """
 
     name: str
@@ -243,6 +248,7 @@ class Scene:
     events: list[Event]
     noise_rms: float
     positions: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    channels: ChannelConfig = field(default_factory=ChannelConfig)
 
     def world(self) -> World:
         """The walls' reflecting faces and diffracting edges."""
@@ -463,6 +469,7 @@ def scene_from_dict(data: dict, file: str, base_dir: Path | None = None, positio
         events=events,
         noise_rms=noise,
         positions=positions,
+        channels=_channels(root.sub("channels")),
     )
     _check_placement(scene, event_keys)
     return scene
@@ -499,10 +506,26 @@ def _walls(root: _Table) -> list[Wall]:
     return walls
 
 
+def _channels(t: _Table) -> ChannelConfig:
+    return ChannelConfig(
+        gain_db_std=t.number("gain_db_std", 0.0, lo=0, hi=6),
+        delay_std=t.number("delay_us_std", 0.0, lo=0, hi=1000) * 1e-6,
+        lowcut_hz=t.number("lowcut_hz", 0.0, lo=0, hi=1000),
+        lowcut_spread=t.number("lowcut_spread", 0.0, lo=0, hi=1),
+        self_noise_rms=t.number("self_noise_rms", 0.0, lo=0),
+        self_noise_corner_hz=t.number("self_noise_corner_hz", 1000.0, lo=0, lo_open=True),
+    )
+
+
 def _array(t: _Table) -> np.ndarray:
-    layout = t.string("layout", "ring", choices=("ring", "two-storey", "custom"))
+    layout = t.string("layout", "ring", choices=("ring", "two-storey", "custom", "preset"))
     if layout == "custom":
         return t.array("positions", 3, required=True)
+    if layout == "preset":
+        name = t.string("preset", choices=preset_names())
+        if name is None:
+            t.fail("preset", "missing required key for layout = 'preset'")
+        return preset(str(name), t.number("height", 1.0, lo=0))
     n = t.integer("count", 8, lo=2, hi=1024)
     radius = t.number("radius", 0.10, lo=0, lo_open=True)
     offset = np.deg2rad(t.number("offset_deg", 0.0))
@@ -557,7 +580,9 @@ def _trajectory(t: _Table) -> Trajectory:
 
 
 def _source(t: _Table, base_dir: Path) -> SourceConfig:
-    sig = t.string("signal", "clicker", choices=("clicker", "ricker", "gabor", "wav"))
+    sig = t.string(
+        "signal", "clicker", choices=("clicker", "ricker", "gabor", "voice", "clap", "wav")
+    )
     file = None
     if sig == "wav":
         name = t.string("file")

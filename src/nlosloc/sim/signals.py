@@ -59,3 +59,87 @@ def gabor_pulse(fs: float, frequency: float, cycles: float) -> np.ndarray:
     t = np.arange(int(np.ceil(2 * t0 * fs)) + 1) / fs - t0
     x = np.cos(2 * np.pi * frequency * t) * np.exp(-0.5 * (t / sigma) ** 2)
     return x / np.max(np.abs(x))
+
+
+def _bandpass(x: np.ndarray, fs: float, f_lo: float, f_hi: float, order: int = 4) -> np.ndarray:
+    """Zero-phase Butterworth band-pass (``order`` per pass), clipped below Nyquist."""
+    from scipy.signal import butter, sosfiltfilt
+
+    f_hi = min(f_hi, 0.45 * fs)
+    sos = butter(order, [f_lo, f_hi], btype="bandpass", fs=fs, output="sos")
+    return sosfiltfilt(sos, x)
+
+
+def voice_pulse(fs: float, f0: float = 180.0, duration: float = 0.25, seed: int = 0) -> np.ndarray:
+    """A voiced call ("here!") in the telephone band, 300–3400 Hz.
+
+    A glottal pulse train at ``f0`` Hz (with 2 % jitter) through three vowel
+    formants (700, 1200 and 2600 Hz, bandwidths 110, 120 and 160 Hz, an /a/ as
+    in Peterson & Barney 1952), a 10 ms attack and a 40 ms release, band-passed
+    to 300–3400 Hz. Not impulsive: its onset is the attack of the vowel.
+
+    Parameters
+    ----------
+    fs : float
+        Sample rate, Hz.
+    f0 : float
+        Fundamental, Hz.
+    duration : float
+        s.
+    seed : int
+        Seed of the jitter.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(N,)`` signal, peak 1, starting at sample 0 (silence before the attack
+        is nil: the first sample is the emission).
+    """
+    from scipy.signal import lfilter
+
+    rng = np.random.default_rng(seed)
+    n = int(round(duration * fs))
+    x = np.zeros(n)
+    t = 0.0
+    while t < duration:
+        x[int(t * fs)] = 1.0
+        t += (1.0 + 0.02 * rng.standard_normal()) / f0
+    for f, bw in ((700.0, 110.0), (1200.0, 120.0), (2600.0, 160.0)):
+        r = np.exp(-np.pi * bw / fs)  # two-pole resonator, Klatt 1980, eq. (1)
+        x = lfilter([1.0 - r], [1.0, -2.0 * r * np.cos(2 * np.pi * f / fs), r * r], x)
+    tt = np.arange(n) / fs
+    env = np.clip(tt / 0.01, 0, 1) * np.clip((duration - tt) / 0.04, 0, 1)
+    y = _bandpass(x, fs, 300.0, 3400.0) * env  # the envelope after: no sound before emission
+    return y / np.max(np.abs(y))
+
+
+def clap_pulse(fs: float, seed: int = 0) -> np.ndarray:
+    """A hand clap: a noise burst with a sub-millisecond attack and a 6 ms decay.
+
+    Band-passed to 0.4–6 kHz with its energy peaked near 1.5 kHz, as measured
+    for claps by Repp (JASA 81(4), 1987): a resonance of the cupped hands at
+    1.5 kHz (Q about 2) on a broadband burst; 25 ms long.
+
+    Parameters
+    ----------
+    fs : float
+        Sample rate, Hz.
+    seed : int
+        Seed of the noise.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(N,)`` pulse, peak 1, starting at sample 0.
+    """
+    from scipy.signal import iirpeak, lfilter
+
+    rng = np.random.default_rng(seed)
+    t = np.arange(int(round(0.025 * fs))) / fs
+    env = np.clip(t / 3e-4, 0, 1) * np.exp(-t / 6e-3)
+    x = rng.standard_normal(len(t)) * env
+    b, a = iirpeak(1500.0, 2.0, fs=fs)
+    x = 0.5 * x + lfilter(b, a, x)
+    y = _bandpass(x, fs, 400.0, 6000.0, order=2)
+    y *= np.clip(t / 3e-4, 0, 1)  # keep it causal after the zero-phase filter
+    return y / np.max(np.abs(y))

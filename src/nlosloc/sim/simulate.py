@@ -16,11 +16,12 @@ import soundfile as sf
 
 from nlosloc.errors import SceneError
 from nlosloc.io import Scan, Session
+from nlosloc.sim.channels import apply_channels
 from nlosloc.sim.geometry import ray_cast, wrap_angle
 from nlosloc.sim.propagation.paths import Path, find_paths
 from nlosloc.sim.propagation.render import render_paths
 from nlosloc.sim.scene import Scene, mic_positions
-from nlosloc.sim.signals import clicker_pulse, gabor_pulse, ricker_pulse
+from nlosloc.sim.signals import clap_pulse, clicker_pulse, gabor_pulse, ricker_pulse, voice_pulse
 from nlosloc.sim.world import World
 
 
@@ -71,6 +72,10 @@ def source_signal(scene: Scene) -> np.ndarray:
         return ricker_pulse(fs, src.frequency)
     if src.signal == "gabor":
         return gabor_pulse(fs, src.frequency, src.cycles)
+    if src.signal == "voice":
+        return voice_pulse(fs, seed=scene.seed)
+    if src.signal == "clap":
+        return clap_pulse(fs, seed=scene.seed)
     try:
         x, wav_fs = sf.read(src.file, dtype="float64", always_2d=True)
     except (sf.LibsndfileError, RuntimeError) as e:
@@ -97,8 +102,9 @@ def simulate(scene: Scene, progress=None) -> Simulation:
     -------
     Simulation
     """
-    rng_audio, rng_pose, rng_scan, rng_det = (
-        np.random.default_rng(s) for s in np.random.SeedSequence(scene.seed).spawn(4)
+    # one stream per draw; a new draw takes a new child, so the others stay as they were
+    rng_audio, rng_pose, rng_scan, rng_det, rng_mics = (
+        np.random.default_rng(s) for s in np.random.SeedSequence(scene.seed).spawn(5)
     )
     world = scene.world()
     fs, c = scene.sample_rate, scene.speed_of_sound
@@ -128,6 +134,7 @@ def simulate(scene: Scene, progress=None) -> Simulation:
         records.append(rec)
         if progress is not None:
             progress(k + 1, len(scene.events))
+    audio = apply_channels(audio, fs, scene.channels, rng_mics)
     if scene.noise_rms > 0:
         audio += rng_audio.normal(0.0, scene.noise_rms, audio.shape)
 
