@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from nlosloc.bench.arrivals import summarize_paths
+
 
 def event_stages() -> tuple[str, ...]:
     """The stages timed per sound event, in pipeline order (:mod:`nlosloc.timing`)."""
@@ -148,6 +150,7 @@ def summarize(
                 else float("nan"),
             },
             "doa": _doa([d for r in rs for d in r["doa"]]),
+            "arrivals": summarize_paths([a for r in rs for a in r.get("arrivals", [])]),
         }
     return out
 
@@ -221,6 +224,7 @@ def accuracy_rows(summary: dict) -> list[tuple]:
                     _fmt(v["p90_m"]),
                     _fmt(v["last_click"]["median_m"]),
                     f"{v['missed_clicks']}/{v['clicks']}",
+                    str(v.get("crashed_cases", 0)),
                     _fmt(100 * v["gross_fraction"], 0),
                     _fmt(100 * s["decisions"]["accuracy"], 0),
                 )
@@ -237,9 +241,56 @@ ACCURACY_COLUMNS = (
     "p90 (m)",
     "after last click, median (m)",
     "missed clicks",
+    "crashed cases",
     "> 1 m (%)",
     "LOS/NLOS right (%)",
 )
+
+
+def arrival_rows(summary: dict) -> list[tuple]:
+    """One row per (suite, path group): arrivals found and their errors against the true paths."""
+    rows = []
+    for name, s in summary["suites"].items():
+        for group, a in s.get("arrivals", {}).items():
+            rows.append(
+                (
+                    name,
+                    group,
+                    f"{a['found']}/{a['n']}",
+                    _fmt(a["onset_bias_ms"], 3),
+                    _fmt(a["onset_spread_ms"], 3),
+                    _fmt(a["dt_error_ms"], 3),
+                    _fmt(a["direction_error_deg"], 1),
+                )
+            )
+    return rows
+
+
+ARRIVAL_COLUMNS = (
+    "suite",
+    "true paths",
+    "found",
+    "onset bias (ms)",
+    "onset spread (ms)",
+    "|Δt error| median (ms)",
+    "|direction error| median (deg)",
+)
+
+
+def case_rows(results: list[dict], suites=("fullwave", "pra-reverb")) -> tuple[tuple, list]:
+    """Columns and one row per case of ``suites``: median error of each method, or its crash."""
+    rs = [r for r in results if r["case"]["suite"] in suites]
+    methods = sorted({m for r in rs for m in r["timing"]}, key=_method_order)
+    rows = []
+    for r in rs:
+        cells = []
+        for m in methods:
+            t = r["timing"].get(m, {})
+            e = [x["error_m"] for x in r["events"] if x["method"] == m]
+            cells.append("crashed" if "error" in t else _fmt(_stats(e)["median_m"]))
+        label = r["case"]["name"].split("/")[-1]
+        rows.append((r["case"]["suite"], label, str(r["clicks"]), *cells))
+    return ("suite", "case", "clicks", *(f"{m} median (m)" for m in methods)), rows
 
 
 def doa_rows(summary: dict) -> list[tuple]:

@@ -24,9 +24,12 @@ import numpy as np
 
 from nlosloc.bench.report import (
     ACCURACY_COLUMNS,
+    ARRIVAL_COLUMNS,
     DOA_COLUMNS,
     TIMING_COLUMNS,
     accuracy_rows,
+    arrival_rows,
+    case_rows,
     doa_rows,
     event_stages,
     split_stages,
@@ -206,6 +209,8 @@ def tables(part: str, res) -> list:
                 snr,
             ),
             ("direction of arrival beside the Cramér–Rao bound", DOA_COLUMNS, doa_rows(s)),
+            ("first arrivals against the true paths", ARRIVAL_COLUMNS, arrival_rows(s)),
+            ("per recorded or peer-rendered session", *case_rows(res["results"])),
             ("time per stage over the suites", TIMING_COLUMNS, timing_rows(s)),
         ]
     if part == "speed":

@@ -289,8 +289,9 @@ def _doa_rows(sim, analyses, window: float = 2e-3) -> list[dict]:
     s = sim.session
     fs, c = s.sample_rate, s.speed_of_sound
     radius = float(np.median(np.hypot(s.array[:, 0], s.array[:, 1])))
-    n = int(round(window * fs))
-    finders = [PraDirectionFinder(m, s.array, c, fs, 64) for m in ("SRP", "NormMUSIC")]
+    nfft = 64
+    n = max(int(round(window * fs)), 2 * nfft)  # at 16 kHz 2 ms is shorter than two frames
+    finders = [PraDirectionFinder(m, s.array, c, fs, nfft) for m in ("SRP", "NormMUSIC")]
     rows = []
     scores = score_arrivals(sim, analyses)
     for k, an in enumerate(analyses):
