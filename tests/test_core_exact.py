@@ -272,3 +272,47 @@ def test_smoothed_power_high_pass_is_the_butterworth_response():
     # no high-pass: the sine's own power
     p = smoothed_power(np.sin(2 * np.pi * 50.0 * t)[:, None], fs, 0.05)
     assert np.mean(p[mid]) == pytest.approx(0.5, rel=1e-3)
+
+
+def test_level_tables_hold_for_an_array_just_past_or_before_the_edge():
+    # fullwave pillar-3 / doorway-2: an array 2 degrees past a corner's face rounded to the
+    # receiver bin at pi, which has no shadow, and the table's source fell outside the wedge
+    from nlosloc.likelihood.losstable import tabulated_loss, theta_bins
+
+    w = 1.5 * np.pi
+    first = theta_bins(w, np.deg2rad(5.0))[0]
+    psi, r_s = np.array([0.02, 0.3]), np.array([1.0, 2.0])
+    just_past = tabulated_loss(psi, r_s, 1.5, w, np.pi + 0.04, (500.0, 3000.0), 343.0)
+    at_first = tabulated_loss(psi, r_s, 1.5, w, first, (500.0, 3000.0), 343.0)
+    assert np.all(np.isfinite(just_past))
+    assert just_past == pytest.approx(at_first)
+    assert just_past[1] > just_past[0] + 0.3  # deeper in the shadow, more loss
+
+
+def test_no_level_is_predicted_for_an_edge_the_array_does_not_look_past():
+    from nlosloc.likelihood.level import predicted_loss
+    from nlosloc.likelihood.paths import receiver_angle
+    from nlosloc.perception.wedge import Wedge
+
+    # a corner at the origin, solid toward -x/-y; from (1, 1) the line through the corner runs
+    # into the solid: no shadow past it (theta_r = 3 pi / 4)
+    edge = Wedge(np.array([0.0, 0.0]), 1, np.array([-1.0, -1.0]), 1.5 * np.pi)
+    psi = np.array([0.1, 0.2])
+    spec = np.array([3.0, 3.0])
+    nan = np.full(2, np.nan)
+    out = predicted_loss(
+        spec,
+        nan,
+        nan,
+        psi,
+        np.ones(2),
+        1.0,
+        np.ones(2),
+        np.array([1.0, 1.0]),
+        edge,
+        np.array([1.0, 0.0]),
+        (500.0, 3000.0),
+        343.0,
+    )
+    assert receiver_angle(np.array([1.0, 1.0]), edge)[0] == pytest.approx(0.75 * np.pi)
+    assert np.all(np.isnan(out))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -197,53 +198,61 @@ def score_paths(
         cand = [
             (i, a) for i, a in enumerate(analyses) if i not in used and tr.t <= a.t <= tr.t + window
         ]
-        i_an, an = min(cand, key=lambda x: abs(x[1].t - paths[0].time), default=(None, None))
         scored = [0] + [i for i, p in enumerate(paths[1:], 1) if p.order <= max_order]
-        match: dict[int, tuple[int, object]] = {}
-        if an is not None and an.arrivals:
+        match: dict[int, tuple[int, Any]] = {}
+        yaw = 0.0
+        if cand:
+            i_an, an = min(cand, key=lambda x: abs(x[1].t - paths[0].time))
             used.add(i_an)
             yaw = float(an.pose[2])
-            match[0] = (0, an.arrivals[0])
-            t0 = an.arrivals[0].onset
-            for j, a in enumerate(an.arrivals[1:], 1):
-                az = a.azimuth + yaw
-                best, cost = None, np.inf
-                for i in scored[1:]:
-                    if i in match:
-                        continue
-                    dt = abs((a.onset - t0) - (paths[i].time - paths[0].time))
-                    da = abs(wrap_angle(az - paths[i].azimuth))
-                    if dt <= time_tol and da <= angle_tol and dt / time_tol + da / angle_tol < cost:
-                        best, cost = i, dt / time_tol + da / angle_tol
-                if best is not None:
-                    match[best] = (j, a)
+            match = _match_arrivals(paths, scored, an.arrivals, yaw, time_tol, angle_tol)
         for i in scored:
-            p = paths[i]
-            if i not in match:
-                out.append(PathScore(k, i, p.kind, p.family, False, -1, *(np.nan,) * 4))
-                continue
-            j, a = match[i]
-            dt = (
-                np.nan
-                if i == 0 or 0 not in match
-                else 1e3 * ((a.onset - match[0][1].onset) - (p.time - paths[0].time))
-            )
-            az = a.azimuth + float(an.pose[2])
-            out.append(
-                PathScore(
-                    k,
-                    i,
-                    p.kind,
-                    p.family,
-                    True,
-                    j,
-                    1e3 * (a.onset - p.time),
-                    float(dt),
-                    float(np.degrees(wrap_angle(az - p.azimuth))),
-                    float(a.snr_db),
-                )
-            )
+            out.append(_path_score(k, i, paths, match, yaw))
     return out
+
+
+def _match_arrivals(
+    paths, scored, arrivals, yaw, time_tol, angle_tol
+) -> dict[int, tuple[int, Any]]:
+    """True path index -> (detected rank, arrival): the first to the first, later ones by delay."""
+    if not arrivals:
+        return {}
+    match: dict[int, tuple[int, Any]] = {0: (0, arrivals[0])}
+    t0 = arrivals[0].onset
+    for j, a in enumerate(arrivals[1:], 1):
+        best, cost = None, np.inf
+        for i in scored[1:]:
+            if i in match:
+                continue
+            dt = abs((a.onset - t0) - (paths[i].time - paths[0].time))
+            da = abs(wrap_angle(a.azimuth + yaw - paths[i].azimuth))
+            c = dt / time_tol + da / angle_tol
+            if dt <= time_tol and da <= angle_tol and c < cost:
+                best, cost = i, c
+        if best is not None:
+            match[best] = (j, a)
+    return match
+
+
+def _path_score(k: int, i: int, paths, match, yaw: float) -> PathScore:
+    """The score of true path ``i`` of click ``k`` from the matches."""
+    p = paths[i]
+    if i not in match:
+        return PathScore(k, i, p.kind, p.family, False, -1, *(np.nan,) * 4)
+    j, a = match[i]
+    dt = np.nan if i == 0 else 1e3 * ((a.onset - match[0][1].onset) - (p.time - paths[0].time))
+    return PathScore(
+        k,
+        i,
+        p.kind,
+        p.family,
+        True,
+        j,
+        1e3 * (a.onset - p.time),
+        float(dt),
+        float(np.degrees(wrap_angle(a.azimuth + yaw - p.azimuth))),
+        float(a.snr_db),
+    )
 
 
 def summarize_paths(rows) -> dict:

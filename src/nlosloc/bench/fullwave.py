@@ -13,10 +13,12 @@ Time convention (checked against the data): the solver's source is a Ricker
 wavelet, and ``truth.csv`` ``t`` (``t_emit`` in ``scenes.json``) is the
 wavelet's **peak** at the source, not its onset. :attr:`EventTruth.t` keeps
 that time, and every :attr:`TruePath.time` is the arrival of that peak at the
-array centre, ``t + length / c`` (``c`` from the session). A detected onset,
-which marks the leading edge of the pulse, is therefore expected some tenths
-of a millisecond *before* the true path time: the onset bias of
-:func:`nlosloc.bench.arrivals.summarize_paths` measures it.
+array centre, ``t + length / c`` (``c`` from the session). In the dev set's
+clean traces (``runs/*.npz``) a direct pulse peaks within 20 us of that time
+at every microphone, a diffracted one 30-60 us after it (140 us over two
+corners). A detected onset, which marks the leading edge of the pulse, is
+therefore expected some tenths of a millisecond *before* the true path time:
+the onset bias of :func:`nlosloc.bench.arrivals.summarize_paths` measures it.
 
 The array centre of a click is the robot position of the click's pose in
 ``scenes.json`` (where the solver put the ring, fixed during the click; for a

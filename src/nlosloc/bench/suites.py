@@ -376,8 +376,8 @@ def run_case(case: Case, methods=None, doa: bool = True) -> dict:
                 timer=timer,
                 observed=observations,
             )
-        except Exception as e:  # a crash is a result to report (its clicks count as missed)
-            timing[method] = {"error": f"{type(e).__name__}: {e}", "frames": frames}
+        except Exception as crash:  # a crash is a result to report (its clicks count as missed)
+            timing[method] = {"error": f"{type(crash).__name__}: {crash}", "frames": frames}
             continue
         total = time.perf_counter() - t + observe_s
         timing[method] = {

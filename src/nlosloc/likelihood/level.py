@@ -102,6 +102,8 @@ def predicted_loss(spec, img_x, img_y, psi, r_s, r_r, l_d, A, wedge, b0, band, c
     if not (is_spec.any() or is_img.any()):
         return pred
     theta_r, psi_max = receiver_angle(A, wedge)
+    if theta_r <= np.pi:
+        return pred  # the array does not look past this edge: no shadow to predict a level in
     E = wedge.point
     if is_spec.any():
         pred[is_spec] = (

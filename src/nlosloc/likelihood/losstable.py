@@ -121,11 +121,11 @@ def tabulated_loss(psi, r_s, r_r, wedge_angle: float, theta_r: float, band, c: f
     on the band, so every event's own band reuses it.
     """
     step = np.deg2rad(5.0)
-    psis, ells, freqs, table = loss_table(
-        round(float(wedge_angle), 6),
-        min(round(float(theta_r) / step) * step, float(wedge_angle) - 1e-3),
-        float(c),
-    )
+    # the nearest tabulated receiver angle; the first bin past pi stands for any array that
+    # sees just past the edge (a bin at pi would have no shadow to tabulate)
+    theta_key = round(float(theta_r) / step) * step
+    theta_key = min(max(theta_key, float(theta_bins(wedge_angle, step)[0])), wedge_angle - 1e-3)
+    psis, ells, freqs, table = loss_table(round(float(wedge_angle), 6), theta_key, float(c))
     sel = (freqs >= band[0]) & (freqs <= band[1])
     if not sel.any():
         sel = np.abs(freqs - 0.5 * (band[0] + band[1])) == np.min(np.abs(freqs - np.mean(band)))
