@@ -111,10 +111,7 @@ def summarize(
             rows = [e for r in rs for e in r["events"] if e["method"] == m]
             clicks = sum(r["clicks"] for r in rs)
             found = {
-                (i, e["click"])
-                for i, r in enumerate(rs)
-                for e in r["events"]
-                if e["method"] == m
+                (i, e["click"]) for i, r in enumerate(rs) for e in r["events"] if e["method"] == m
             }
             found = {x for x in found if x[1] is not None}
             nlos = [e for e in rows if e["truth_los"] is False]

@@ -13,7 +13,14 @@ Kinds of path (each leg checked against every face for occlusion):
 - ``diffraction``: first-order edge diffraction at every exposed convex edge
   (rendered with BTM, see :mod:`nlosloc.sim.propagation.btm`);
 - ``reflection-diffraction`` and ``diffraction-reflection``: a wall then an
-  edge, or an edge then a wall (total order 2).
+  edge, or an edge then a wall (total order 2);
+- ``diffraction-diffraction``: edge i then edge j (second-order, edge-to-edge
+  BTM, see :mod:`nlosloc.sim.propagation.btm2`), e.g. around both corners of a
+  thick wall's end, where the middle leg runs along the shared face;
+- ``reflection-diffraction-diffraction`` and ``diffraction-diffraction-reflection``:
+  a wall before or after the edge pair (total order 3).
+
+``kind == "diffraction"`` always means first order.
 """
 
 from __future__ import annotations
@@ -24,6 +31,7 @@ import numpy as np
 
 from nlosloc.sim.geometry import cross2, mirror_point
 from nlosloc.sim.propagation.btm import WedgeGeometry
+from nlosloc.sim.propagation.btm2 import EdgePairGeometry
 from nlosloc.sim.world import Edge, World
 
 
@@ -38,7 +46,10 @@ class PathConfig:
     diffraction : bool
         First-order edge diffraction.
     combined : bool
-        Edge-then-wall and wall-then-edge paths (order 2).
+        Edge-then-wall and wall-then-edge paths (order 2), and with
+        ``second_order_diffraction`` a wall before or after an edge pair (order 3).
+    second_order_diffraction : bool
+        Edge-to-edge (second-order) diffraction, when ``diffraction`` is on.
     floor_reflection : float or None
         Pressure reflection coefficient of the floor (z = 0), None for no floor.
     ceiling_height : float or None
@@ -50,6 +61,7 @@ class PathConfig:
     reflection_order: int = 2
     diffraction: bool = True
     combined: bool = True
+    second_order_diffraction: bool = True
     floor_reflection: float | None = None
     ceiling_height: float | None = None
     ceiling_reflection: float = 0.0
@@ -62,14 +74,16 @@ class Path:
     Attributes
     ----------
     kind : str
-        ``direct``, ``reflection``, ``diffraction``, ``reflection-diffraction``
-        or ``diffraction-reflection``.
+        ``direct``, ``reflection``, ``diffraction`` (first order),
+        ``reflection-diffraction``, ``diffraction-reflection``,
+        ``diffraction-diffraction``, ``reflection-diffraction-diffraction`` or
+        ``diffraction-diffraction-reflection``.
     points : (K, 2) array
         Plan polyline from source to receiver through every reflection and
         diffraction point, metres.
     length : float
         3-D length of the path (for diffraction, the shortest path over the
-        edge), metres.
+        edge or edges: the onset), metres.
     gain : float
         Product of the reflection coefficients met (walls, floor, ceiling).
     vertical : str
@@ -79,10 +93,15 @@ class Path:
     faces : tuple of int
         Faces reflected from, in order.
     edge : int or None
-        Index of the diffracting edge in :attr:`World.edges`.
+        Index of the diffracting edge in :attr:`World.edges` (the first one of
+        an edge pair).
     wedge : WedgeGeometry or None
-        Source and receiver about the edge (sources mirrored in the walls met
-        before it, receivers in the walls met after it).
+        First-order paths: source and receiver about the edge (sources mirrored
+        in the walls met before it, receivers in the walls met after it).
+    edge2 : int or None
+        Second-order paths: index of the second edge.
+    pair : EdgePairGeometry or None
+        Second-order paths: source, both edges and receiver (mirrored likewise).
     """
 
     kind: str
@@ -94,11 +113,13 @@ class Path:
     faces: tuple[int, ...] = field(default_factory=tuple)
     edge: int | None = None
     wedge: WedgeGeometry | None = None
+    edge2: int | None = None
+    pair: EdgePairGeometry | None = None
 
     @property
     def order(self) -> int:
         """Number of wall reflections and edge diffractions (floor and ceiling excluded)."""
-        return len(self.faces) + (self.edge is not None)
+        return len(self.faces) + (self.edge is not None) + (self.edge2 is not None)
 
     def delay(self, c: float) -> float:
         """Propagation time along the path, seconds."""
@@ -297,6 +318,140 @@ def plan_diffraction_paths(world: World, source, receiver, combined: bool, refle
     return out
 
 
+def _closed_angle(edge: Edge, point, tol: float = 1e-9) -> float | None:
+    """Angle of ``point`` about ``edge`` in the closed open wedge ``[0, theta_W]``.
+
+    Within ``tol`` radians of a face the angle is snapped onto it (a point on a
+    face, such as the other corner of the same wall, is exactly on it); None when
+    the point is inside the solid wedge.
+    """
+    th = float(edge.theta(np.asarray(point, float))[0])
+    w = edge.wedge_angle
+    if th <= tol or th >= 2.0 * np.pi - tol:
+        return 0.0
+    if abs(th - w) <= tol:
+        return w
+    return th if th < w else None
+
+
+def _edge_link(world: World, i: int, j: int):
+    """Whether edge ``i`` diffracts toward edge ``j``: (theta_ji, theta_ij, along_plane) or None.
+
+    Each apex must lie in the other's closed open wedge (on a face allowed: the
+    adjacent corners of a thick wall see each other along the shared face) and the
+    leg between them must be clear. The two ends of one thin screen are left out:
+    the leg between them runs along both faces at once, which the two-wedge model
+    does not describe.
+    """
+    ei, ej = world.edges[i], world.edges[j]
+    if float(np.hypot(*(ej.apex - ei.apex))) < 1e-6:
+        return None
+    if ei.wall == ej.wall and ei.wedge_angle >= 2.0 * np.pi - 1e-9:
+        return None
+    th_ji = _closed_angle(ei, ej.apex)
+    th_ij = _closed_angle(ej, ei.apex)
+    if th_ji is None or th_ij is None or world.blocked(ei.apex, ej.apex):
+        return None
+    on_face_i = th_ji in (0.0, ei.wedge_angle)
+    on_face_j = th_ij in (0.0, ej.wedge_angle)
+    return th_ji, th_ij, bool(on_face_i and on_face_j)
+
+
+def _strictly_inside(edge: Edge, point, tol: float = 1e-9) -> bool:
+    """Whether ``point`` is off the edge and strictly inside its open wedge."""
+    p = np.asarray(point, float)
+    th = float(edge.theta(p)[0])
+    return float(edge.radius(p)[0]) >= 1e-6 and tol < th < edge.wedge_angle - tol
+
+
+def _pair_coords(world: World, i: int, j: int, s_eff, r_eff, dz: float, link):
+    """EdgePairGeometry for edge ``i`` then edge ``j``, (mirrored) source and receiver."""
+    ei, ej = world.edges[i], world.edges[j]
+    th_ji, th_ij, along = link
+    return EdgePairGeometry(
+        r_s=float(ei.radius(s_eff)[0]),
+        theta_s=float(ei.theta(s_eff)[0]),
+        r_12=float(np.hypot(*(ej.apex - ei.apex))),
+        theta_21=th_ji,
+        theta_12=th_ij,
+        r_r=float(ej.radius(r_eff)[0]),
+        theta_r=float(ej.theta(r_eff)[0]),
+        dz=dz,
+        wedge_angle_1=ei.wedge_angle,
+        wedge_angle_2=ej.wedge_angle,
+        along_plane=along,
+    )
+
+
+def plan_edge_pair_paths(world: World, source, receiver, combined: bool, reflections: bool):
+    """Second-order (edge-to-edge) paths, and with one wall before or after (order 3).
+
+    Edge i must see the (mirrored) source strictly inside its open wedge, edge j the
+    (mirrored) receiver, the two edges each other (:func:`_edge_link`), and every
+    leg must be clear.
+
+    Parameters
+    ----------
+    world : World
+    source, receiver : (2,) arrays
+        Plan positions, metres.
+    combined : bool
+        Also wall-edge-edge and edge-edge-wall paths.
+    reflections : bool
+        Whether walls reflect at all (combinations need it).
+
+    Returns
+    -------
+    list of (kind, points, i, j, faces, s_eff, r_eff, link)
+        ``s_eff``/``r_eff`` are the (mirrored) plan source seen by edge i and
+        receiver seen by edge j; ``link`` is the :func:`_edge_link` tuple.
+    """
+    source = np.asarray(source, float)
+    receiver = np.asarray(receiver, float)
+    with_walls = combined and reflections
+    # (faces, s_eff, points before the apex, edge) and (faces, r_eff, points after it, edge)
+    heads: list[tuple[tuple[int, ...], np.ndarray, list[np.ndarray], int]] = []
+    tails: list[tuple[tuple[int, ...], np.ndarray, list[np.ndarray], int]] = []
+    for ei, edge in enumerate(world.edges):
+        apex = edge.apex
+        if _strictly_inside(edge, source) and not world.blocked(source, apex):
+            heads.append(((), source, [source], ei))
+        if _strictly_inside(edge, receiver) and not world.blocked(apex, receiver):
+            tails.append(((), receiver, [receiver], ei))
+        if not with_walls:
+            continue
+        for f in range(world.n_faces):
+            if f in edge.faces or _front(world, f, apex) <= 1e-9:
+                continue
+            via = _via_face(world, edge, f, source)
+            if via and _strictly_inside(edge, via[0]):
+                if _legs_clear(world, [source, via[1], apex]):
+                    heads.append(((f,), via[0], [source, via[1]], ei))
+            via = _via_face(world, edge, f, receiver)
+            if via and _strictly_inside(edge, via[0]):
+                if _legs_clear(world, [apex, via[1], receiver]):
+                    tails.append(((f,), via[0], [via[1], receiver], ei))
+    links: dict[tuple[int, int], tuple[float, float, bool] | None] = {}
+    out = []
+    for fa, s_eff, pre, i in heads:
+        for fb, r_eff, post, j in tails:
+            if i == j or (fa and fb):
+                continue
+            if (i, j) not in links:
+                links[(i, j)] = _edge_link(world, i, j)
+            link = links[(i, j)]
+            if link is None:
+                continue
+            kind = "diffraction-diffraction"
+            if fa:
+                kind = "reflection-" + kind
+            elif fb:
+                kind = kind + "-reflection"
+            pts = np.array(pre + [world.edges[i].apex, world.edges[j].apex] + post)
+            out.append((kind, pts, i, j, fa + fb, s_eff, r_eff, link))
+    return out
+
+
 def _vertical_images(z_s: float, cfg: PathConfig):
     """Vertical image sources: (z of the image, gain, label)."""
     out = [(z_s, 1.0, "none")]
@@ -332,6 +487,11 @@ def find_paths(world: World, source, receiver, cfg: PathConfig) -> list[Path]:
         if cfg.diffraction
         else []
     )
+    pairs = (
+        plan_edge_pair_paths(world, s2, r2, cfg.combined, cfg.reflection_order > 0)
+        if cfg.diffraction and cfg.second_order_diffraction
+        else []
+    )
     paths: list[Path] = []
     for z_img, vgain, vlabel in _vertical_images(float(source[2]), cfg):
         dz = z_r - z_img
@@ -363,6 +523,23 @@ def find_paths(world: World, source, receiver, cfg: PathConfig) -> list[Path]:
                     faces=faces,
                     edge=ei,
                     wedge=wedge,
+                )
+            )
+        for kind, pts, i, j, faces, s_eff, r_eff, link in pairs:
+            pair = _pair_coords(world, i, j, s_eff, r_eff, dz, link)
+            gain = float(np.prod(world.reflection[list(faces)])) if faces else 1.0
+            paths.append(
+                Path(
+                    kind=kind,
+                    points=pts,
+                    length=pair.onset_distance(),
+                    gain=gain * vgain,
+                    vertical=vlabel,
+                    elevation=float(np.arctan2(-dz, pair.plan_length)),
+                    faces=faces,
+                    edge=i,
+                    edge2=j,
+                    pair=pair,
                 )
             )
     return paths

@@ -4,8 +4,9 @@ A specular path of amplitude A and delay tau becomes A k(n - tau fs), with
 k(x) = sinc(x) w(x / K) a Kaiser-windowed sinc of half-width K samples
 (cut-off at Nyquist, so an integer delay renders as a single sample). A
 diffraction path is first integrated over a fine grid (``oversample`` bins
-per sample, :func:`nlosloc.sim.propagation.btm.btm_fine_response`) and each bin is
-then rendered with the same kernel, so both kinds share one band limit and
+per sample, :func:`nlosloc.sim.propagation.btm.btm_fine_response`, or for an
+edge pair :func:`nlosloc.sim.propagation.btm2.btm2_fine_response`) and each bin
+is then rendered with the same kernel, so all kinds share one band limit and
 sub-sample timing.
 """
 
@@ -19,6 +20,7 @@ from scipy.signal import upfirdn
 from scipy.special import i0
 
 from nlosloc.sim.propagation.btm import btm_fine_response
+from nlosloc.sim.propagation.btm2 import btm2_fine_response
 from nlosloc.sim.propagation.paths import Path
 
 
@@ -91,7 +93,7 @@ def render_impulse(delay: float, amplitude: float, fs: float, cfg: RenderConfig)
 
 
 def render_diffraction(path: Path, fs: float, c: float, cfg: RenderConfig, t_offset: float = 0.0):
-    """Band-limited BTM response of a diffraction path.
+    """Band-limited BTM response of a diffraction path (first or second order).
 
     Returns
     -------
@@ -100,11 +102,14 @@ def render_diffraction(path: Path, fs: float, c: float, cfg: RenderConfig, t_off
     taps : (N,) array
         Impulse response samples, 1/m, times the path's gain.
     """
-    if path.wedge is None:
-        raise ValueError("render_diffraction: not a diffraction path (path.wedge is None)")
     p = cfg.oversample
     step = 1.0 / (p * fs)
-    m0, vals = btm_fine_response(path.wedge, c, step, cfg.diffraction_duration, t_offset)
+    if path.pair is not None:
+        m0, vals = btm2_fine_response(path.pair, c, step, cfg.diffraction_duration, t_offset)
+    elif path.wedge is not None:
+        m0, vals = btm_fine_response(path.wedge, c, step, cfg.diffraction_duration, t_offset)
+    else:
+        raise ValueError("render_diffraction: not a diffraction path (no wedge or edge pair)")
     # pad in front so the first fine bin sits at a multiple of the oversampling factor
     m_start = p * (m0 // p)
     x = np.concatenate([np.zeros(m0 - m_start), vals])
@@ -136,7 +141,7 @@ def render_paths(paths, fs: float, c: float, cfg: RenderConfig, t_offset: float 
     """
     parts = []
     for path in paths:
-        if path.wedge is None:
+        if path.wedge is None and path.pair is None:
             parts.append(render_impulse(t_offset + path.delay(c), path.gain / path.length, fs, cfg))
         else:
             parts.append(render_diffraction(path, fs, c, cfg, t_offset))
