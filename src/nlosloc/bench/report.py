@@ -290,6 +290,48 @@ def case_rows(results: list[dict], suites=("fullwave", "pra-reverb")) -> tuple[t
     return ("suite", "case", "clicks", *(f"{m} median (m)" for m in methods)), rows
 
 
+def variation_rows(results: list[dict], suites=("sources", "arrays")) -> tuple[tuple, list]:
+    """Columns and one row per variation (source, array, rate, channels) of ``suites``.
+
+    Each row: the median error per sound event of every method over the cases
+    of that variation, and the clicks missed by the first method.
+    """
+    rs = [r for r in results if r["case"]["suite"] in suites]
+    methods = sorted({m for r in rs for m in r["timing"]}, key=_method_order)
+    groups: dict[tuple, list[dict]] = {}
+    for r in rs:
+        c = r["case"]
+        rate = c.get("sample_rate")
+        label = " ".join(
+            x
+            for x in (
+                c.get("source") or "clicker",
+                c.get("array") or "",
+                f"{rate / 1000:g} kHz" if rate else "",
+                "MEMS" if c.get("mems") else "",
+            )
+            if x
+        )
+        groups.setdefault((c["suite"], label), []).append(r)
+    rows = []
+    for (suite, label), g in groups.items():
+        cells = []
+        for m in methods:
+            e = [x["error_m"] for r in g for x in r["events"] if x["method"] == m]
+            cells.append(_fmt(_stats(e)["median_m"]))
+        clicks = sum(r["clicks"] for r in g)
+        got = {
+            (i, x["click"])
+            for i, r in enumerate(g)
+            for x in r["events"]
+            if x["method"] == methods[0]
+        }
+        missed = clicks - len({x for x in got if x[1] is not None})
+        rows.append((suite, label, str(len(g)), f"{missed}/{clicks}", *cells))
+    cols = ("suite", "variation", "cases", "missed clicks", *(f"{m} median (m)" for m in methods))
+    return cols, rows
+
+
 def doa_rows(summary: dict) -> list[tuple]:
     """One row per (suite, arrival rank): RMS error of each direction finder and the CRB."""
     rows = []

@@ -35,6 +35,7 @@ from nlosloc.bench.report import (
     split_stages,
     summarize,
     timing_rows,
+    variation_rows,
 )
 
 
@@ -200,8 +201,14 @@ def tables(part: str, res) -> list:
                 sheads = [f"{b['lo']:.0f}..{b['hi']:.0f} dB" for b in mv["by_snr"]]
                 break
             break
+        acc = accuracy_rows(s)
+        per_suite = [
+            (f"localization error per sound event: {name}", ACCURACY_COLUMNS[1:], rows)
+            for name in s["suites"]
+            if (rows := [r[1:] for r in acc if r[0] == name])
+        ]
         return [
-            ("localization error per sound event", ACCURACY_COLUMNS, accuracy_rows(s)),
+            *per_suite,
             ("median error (m, n) against the NLOS angle", ("suite", "method", *heads), angle),
             (
                 "median error (m, n) against the first arrival's SNR",
@@ -211,6 +218,7 @@ def tables(part: str, res) -> list:
             ("direction of arrival beside the Cramér–Rao bound", DOA_COLUMNS, doa_rows(s)),
             ("first arrivals against the true paths", ARRIVAL_COLUMNS, arrival_rows(s)),
             ("per recorded or peer-rendered session", *case_rows(res["results"])),
+            ("per source and array", *variation_rows(res["results"])),
             ("time per stage over the suites", TIMING_COLUMNS, timing_rows(s)),
         ]
     if part == "speed":
