@@ -47,6 +47,7 @@ import numpy as np
 from scipy.signal import fftconvolve
 
 from nlosloc.bench.recording import EventTruth, Recording, TruePath
+from nlosloc.bench.rooms import rectangle_symmetry
 from nlosloc.errors import SceneError
 from nlosloc.sim.geometry import polygon_signed_area
 from nlosloc.sim.propagation.paths import PathConfig, find_paths
@@ -608,7 +609,7 @@ def _draw(rng, cfg: PraReverbConfig, index: int, deal: dict, tries: int) -> PraL
     if robot is None:
         return None
     target = rng.uniform(*_shrunk(target_box, cfg.target_clearance))
-    mapping = _symmetry(rng, *size)
+    mapping, _ = rectangle_symmetry(rng, *size)
     corners = _ccw(mapping(corners))
     session = _draw_session(rng, cfg, deal)
     rt60, height = float(rng.uniform(*cfg.rt60)), float(rng.uniform(*cfg.ceiling))
@@ -711,21 +712,6 @@ def _reach(p, d, lo, hi) -> float:
     with np.errstate(divide="ignore", invalid="ignore"):
         s = np.where(d > 0, (hi - p) / d, np.where(d < 0, (lo - p) / d, np.inf))
     return float(max(np.min(s), 0.0))
-
-
-def _symmetry(rng, w: float, h: float):
-    """One of the 8 symmetries of the rectangle ``[0, w] x [0, h]`` (m), for ``(N, 2)`` points."""
-    swap, flip_x, flip_y = rng.random(3) < 0.5
-
-    def mapping(points):
-        p = np.array(points, dtype=float).reshape(-1, 2)
-        if flip_x:
-            p[:, 0] = w - p[:, 0]
-        if flip_y:
-            p[:, 1] = h - p[:, 1]
-        return p[:, ::-1] if swap else p
-
-    return mapping
 
 
 def _ccw(corners) -> np.ndarray:

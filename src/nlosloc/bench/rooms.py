@@ -37,6 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from nlosloc.arrays import ring
 from nlosloc.audio.band import band_from_psd, event_and_noise_psd
 from nlosloc.audio.config import ArrivalConfig
 from nlosloc.audio.frontend import centroid_from_psd, windows_for_band
@@ -306,7 +307,7 @@ def _draw(rng, cfg: RoomConfig, kind: str, static: bool) -> _Layout | None:
     # what the session sounds like
     session = _draw_session(rng, cfg)
     # the canonical layout turned to one of the room's eight orientations
-    mapping, size = _symmetry(rng, w, h)
+    mapping, size = rectangle_symmetry(rng, w, h)
     for wall in walls:
         wall["points"] = _lists(mapping(wall["points"]))
     q = mapping([p0, p1, p0 + head])
@@ -332,7 +333,7 @@ def _draw(rng, cfg: RoomConfig, kind: str, static: bool) -> _Layout | None:
             p_detect=data["camera"]["p_detect"],
             rate=data["camera"]["rate"],
         ),
-        array=_ring(data["array"]["count"], data["array"]["radius"], data["array"]["height"]),
+        array=ring(data["array"]["count"], data["array"]["radius"], data["array"]["height"]),
         target=np.array([*target, data["target"]["height"]]),
         times=np.array(data["target"]["times"]),
         # the checks need no wall-and-edge combinations (they are later and weaker)
@@ -515,7 +516,7 @@ def _in_pocket(geom: dict, p) -> bool:
     return "pocket" in geom and p[0] > geom["pocket"][0] and p[1] < geom["pocket"][1]
 
 
-def _symmetry(rng, w, h):
+def rectangle_symmetry(rng, w, h):
     """One of the eight symmetries of the rectangle ``[0, w] x [0, h]``.
 
     Returns
@@ -536,12 +537,6 @@ def _symmetry(rng, w, h):
         return p[:, ::-1] if swap else p
 
     return mapping, ((h, w) if swap else (w, h))
-
-
-def _ring(count: int, radius: float, height: float) -> np.ndarray:
-    """Ring array as the scene loader builds it: ``(count, 3)`` metres, robot frame."""
-    phi = 2 * np.pi * np.arange(count) / count
-    return np.column_stack([radius * np.cos(phi), radius * np.sin(phi), np.full(count, height)])
 
 
 def _edge_at(world: World, apex):
