@@ -430,3 +430,21 @@ def test_truth_time_is_the_wavelet_peak(devset):
             n = int(round((t_peak - s.start_time) * s.sample_rate))
             k = n - 48 + int(np.argmax(s.audio[n - 48 : n + 48, m]))
             assert abs(k - n) <= 2
+
+
+def test_bench_cli_runs_the_suite_on_a_folder_and_skips_without_one(fake, tmp_path, capsys):
+    from nlosloc.cli import main
+
+    out = tmp_path / "b.json"
+    args = ["bench", "--only", "suites", "--suites", "fullwave", "--json", str(out)]
+    assert main([*args, "--data", str(fake)]) == 0
+    res = json.loads(out.read_text())["suites"]
+    assert res["skipped"] == []
+    assert len(res["results"]) == len(session_dirs(fake))
+    assert res["summary"]["suites"]["fullwave"]["methods"]["physics"]["clicks"] == sum(
+        r["clicks"] for r in res["results"]
+    )
+    for data in ([], ["--data", str(tmp_path / "absent")]):
+        assert main([*args, *data]) == 0
+        assert "fullwave: skipped" in capsys.readouterr().out
+        assert json.loads(out.read_text())["suites"]["results"] == []
