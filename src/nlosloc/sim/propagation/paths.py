@@ -338,13 +338,15 @@ def _edge_link(world: World, i: int, j: int):
     """Whether edge ``i`` diffracts toward edge ``j``: (theta_ji, theta_ij, along_plane) or None.
 
     Each apex must lie in the other's closed open wedge (on a face allowed: the
-    adjacent corners of a thick wall see each other along the shared face) and the
-    leg between them must be clear. The two ends of one thin screen are left out:
+    adjacent corners of a thick wall see each other along the shared face, which
+    then is ``along_plane``) and the leg between them must be clear. The two ends
+    of one thin screen are left out:
     the leg between them runs along both faces at once, which the two-wedge model
     does not describe.
     """
     ei, ej = world.edges[i], world.edges[j]
-    if float(np.hypot(*(ej.apex - ei.apex))) < 1e-6:
+    dist = float(np.hypot(*(ej.apex - ei.apex)))
+    if dist < 1e-6:
         return None
     if ei.wall == ej.wall and ei.wedge_angle >= 2.0 * np.pi - 1e-9:
         return None
@@ -354,6 +356,13 @@ def _edge_link(world: World, i: int, j: int):
         return None
     on_face_i = th_ji in (0.0, ei.wedge_angle)
     on_face_j = th_ij in (0.0, ej.wedge_angle)
+    # a leg grazing along a face must end where the face does (at the other corner), not
+    # run on past the face's end along its line
+    for edge, th, on in ((ei, th_ji, on_face_i), (ej, th_ij, on_face_j)):
+        if on:
+            f = edge.faces[0] if th == 0.0 else edge.faces[1]
+            if dist > float(np.hypot(*(world.faces_b[f] - world.faces_a[f]))) + 1e-9:
+                return None
     return th_ji, th_ij, bool(on_face_i and on_face_j)
 
 
