@@ -7,6 +7,7 @@ import pytest
 
 from nlosloc.audio.band import estimate_band
 from nlosloc.audio.beamform import SrpPhat, local_peaks
+from nlosloc.audio.config import ArrivalConfig
 from nlosloc.audio.events import detect_events
 from nlosloc.audio.frontend import analyse_audio
 from nlosloc.audio.onset import aic_onset, leading_edge
@@ -206,9 +207,26 @@ def test_floor_and_ceiling_echoes_never_kept_with_a_two_storey_array():
     analyses = analyse_audio(sim.session)
     assert len(analyses) == len(sim.events)
     c = scene.speed_of_sound
+    steep = ArrivalConfig().max_elevation
     for an, rec in zip(analyses, sim.events, strict=True):
         for a in an.arrivals:
-            # the nearest true path in time, among all, is an in-plane one
-            near = min(rec.centre_paths, key=lambda p: abs(rec.t + p.delay(c) - a.onset))
-            assert near.vertical == "none"
+            # the true path nearest in time (0.3 ms) and direction (10 degrees), among all, is
+            # in the plane, or a floor/ceiling echo shallower than the rule can tell (a long
+            # path's ceiling echo arrives 14 degrees up: issue 12 labels such arrivals)
+            def cost(p, a=a, rec=rec):
+                dt = abs(rec.t + p.delay(c) - a.onset) / 3e-4
+                da = abs(np.angle(np.exp(1j * (p.azimuth() - rec.pose[2] - a.azimuth))))
+                return dt + np.degrees(np.hypot(da, p.elevation - a.elevation)) / 10.0
+
+            near = min(rec.centre_paths, key=cost)
+            assert near.vertical == "none" or abs(near.elevation) < steep
+        assert [p.vertical for p in _nearest_first(rec, an, c)] == ["none"] * 3
         assert an.arrivals[0].elevation == pytest.approx(0.0, abs=np.deg2rad(10))
+
+
+def _nearest_first(rec, an, c):
+    """The true paths nearest in time to the first three arrivals of an event."""
+    return [
+        min(rec.centre_paths, key=lambda p, a=a: abs(rec.t + p.delay(c) - a.onset))
+        for a in an.arrivals[:3]
+    ]

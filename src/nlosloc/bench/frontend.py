@@ -44,7 +44,7 @@ def time_simulation(scene: Scene, repeat: int = 3) -> dict:
     return {
         "seconds": best,
         "paths": float(np.mean([len(ps) for ps in per])),
-        "diffraction_paths": float(np.mean([sum(p.wedge is not None for p in ps) for ps in per])),
+        "diffraction_paths": float(np.mean([sum(p.edge is not None for p in ps) for ps in per])),
     }
 
 

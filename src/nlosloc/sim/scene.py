@@ -424,6 +424,7 @@ def scene_from_dict(data: dict, file: str, base_dir: Path | None = None, positio
         reflection_order=prop.integer("reflection_order", 2, lo=0, hi=6),
         diffraction=prop.boolean("diffraction", True),
         combined=prop.boolean("combined", True),
+        second_order_diffraction=prop.boolean("second_order_diffraction", True),
         floor_reflection=prop.number("floor_reflection", 0.9, lo=0, hi=1) if floor else None,
         ceiling_height=prop.number("ceiling_height", 2.6, lo=0, lo_open=True) if ceiling else None,
         ceiling_reflection=prop.number("ceiling_reflection", 0.8, lo=0, hi=1),

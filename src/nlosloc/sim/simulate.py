@@ -253,6 +253,7 @@ def truth_paths_jsonl(sim: Simulation) -> str:
                     "elevation": p.elevation,
                     "points": np.round(p.points, 6).tolist(),
                     "edge": p.edge,
+                    "edge2": p.edge2,
                     "faces": list(p.faces),
                 }
             )
