@@ -87,6 +87,8 @@ def cmd_bench(args) -> int:
         )
         md += [f"## {part}", ""]
         for title, cols, rows in made:
+            if not rows:
+                continue  # a table of a suite not run
             console.print(bench.rich_table(title, cols, rows))
             md += [f"**{title}**", "", markdown_table(cols, rows), ""]
     if args.plots and "suites" in results:
