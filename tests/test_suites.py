@@ -278,3 +278,17 @@ def test_a_crashing_method_is_reported_and_its_clicks_missed(monkeypatch):
     assert s["physics"]["missed_clicks"] == 0
     assert r["arrivals"]
     assert r["arrivals"][0]["found"]
+
+
+def test_estimates_outside_the_room_are_counted():
+    from nlosloc.bench.recording import Recording
+    from nlosloc.bench.suites import _outside
+
+    rec = Recording(None, [], meta={"corners": [[0, 0], [4, 0], [4, 3], [0, 3]]})
+    assert [_outside(rec, x, y) for x, y in ((1, 1), (5, 1), (2, -0.5))] == [False, True, True]
+    assert _outside(Recording(None, []), 9.0, 9.0) is None
+    rows = _fake("rooms", "physics", [0.1, 0.2, 3.0, 4.0], [False] * 4, [10.0] * 4, 4)
+    for e, out in zip(rows["events"], (False, False, True, None), strict=True):
+        e["outside"] = out
+    s = summarize([rows])["suites"]["rooms"]["methods"]["physics"]
+    assert s["outside_fraction"] == pytest.approx(1 / 3)

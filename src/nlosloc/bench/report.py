@@ -51,6 +51,12 @@ def _stats(errors) -> dict:
     }
 
 
+def _fraction(flags) -> float:
+    """Fraction of True among the flags that are not None (NaN when none is known)."""
+    known = [f for f in flags if f is not None]
+    return float(np.mean(known)) if known else float("nan")
+
+
 def _binned(rows, key: str, edges) -> list[dict]:
     """Median error per bin of ``key`` (NLOS angle or SNR)."""
     out = []
@@ -123,6 +129,7 @@ def summarize(
                 "clicks": clicks,
                 "missed_clicks": clicks - len(found),
                 "crashed_cases": sum("error" in r["timing"].get(m, {}) for r in rs),
+                "outside_fraction": _fraction([e.get("outside") for e in rows]),
                 "gross_fraction": float(np.mean([e["error_m"] > 1.0 for e in rows]))
                 if rows
                 else float("nan"),
@@ -223,6 +230,7 @@ def accuracy_rows(summary: dict) -> list[tuple]:
                     f"{v['missed_clicks']}/{v['clicks']}",
                     str(v.get("crashed_cases", 0)),
                     _fmt(100 * v["gross_fraction"], 0),
+                    _fmt(100 * v.get("outside_fraction", float("nan")), 0),
                     _fmt(100 * s["decisions"]["accuracy"], 0),
                 )
             )
@@ -240,6 +248,7 @@ ACCURACY_COLUMNS = (
     "missed clicks",
     "crashed cases",
     "> 1 m (%)",
+    "outside the room (%)",
     "LOS/NLOS right (%)",
 )
 

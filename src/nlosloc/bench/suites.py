@@ -37,6 +37,7 @@ from nlosloc.arrays import preset, preset_names
 from nlosloc.bench.catalog import resolve_scene
 from nlosloc.bench.recording import EventTruth, Recording, TruePath, turn_angle_deg
 from nlosloc.sim.channels import mems_channels
+from nlosloc.sim.geometry import point_in_polygon
 from nlosloc.sim.scene import Event, Scene, SourceConfig
 from nlosloc.sim.simulate import simulate
 
@@ -273,7 +274,13 @@ def case_recording(case: Case) -> Recording:
 
         return pra_recording(int(case.spec.removeprefix("pra:")))
     sim = simulate(case_scene(case))
-    return Recording(sim.session, event_truths(sim), sim=sim)
+    meta = {}
+    if case.spec.startswith("rooms:"):
+        from nlosloc.bench.rooms import parse_room_spec, room_info
+
+        w, h = room_info(*parse_room_spec(case.spec))["size"]
+        meta["corners"] = [[0.0, 0.0], [w, 0.0], [w, h], [0.0, h]]  # the interior, m
+    return Recording(sim.session, event_truths(sim), sim=sim, meta=meta)
 
 
 def _doa_rows(sim, analyses, window: float = 2e-3) -> list[dict]:
@@ -402,6 +409,7 @@ def run_case(case: Case, methods=None, doa: bool = True) -> dict:
                     "truth_los": tr.los if tr else None,
                     "nlos_angle_deg": tr.nlos_angle_deg if tr else float("nan"),
                     "snr_db": float(an.first.snr_db) if an.first is not None else float("nan"),
+                    "outside": _outside(recording, e.x, e.y),
                 }
             )
     return {
@@ -415,6 +423,14 @@ def run_case(case: Case, methods=None, doa: bool = True) -> dict:
         "meta": recording.meta,
         "simulate_s": sim_s,
     }
+
+
+def _outside(recording: Recording, x: float, y: float) -> bool | None:
+    """Whether an estimate lies outside the room's outline (None: the outline is not known)."""
+    corners = recording.meta.get("corners")
+    if corners is None:
+        return None
+    return not point_in_polygon(np.array([x, y]), np.asarray(corners, float))
 
 
 def _analysis(event: EventResult) -> EventAnalysis:
