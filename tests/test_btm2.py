@@ -20,17 +20,24 @@ from pathlib import Path as FsPath
 
 import numpy as np
 import pytest
-from scipy.signal import butter, sosfiltfilt
+from scipy.signal import butter, sosfiltfilt, upfirdn
 
 from nlosloc.sim.propagation.btm import WedgeGeometry, btm_transfer_function
 from nlosloc.sim.propagation.btm2 import (
     EdgePairGeometry,
     btm2_bin_integrals,
+    btm2_fine_response,
+    btm2_fine_responses,
     btm2_response,
     btm2_transfer_function,
 )
 from nlosloc.sim.propagation.paths import PathConfig, find_paths
-from nlosloc.sim.propagation.render import RenderConfig, render_diffraction, render_paths
+from nlosloc.sim.propagation.render import (
+    RenderConfig,
+    render_diffraction,
+    render_paths,
+    sinc_kernel,
+)
 from nlosloc.sim.propagation.utd import utd_diffraction_coefficient
 from nlosloc.sim.world import build_world, nlos_angle
 
@@ -493,6 +500,107 @@ def test_rendering_a_pair_path_is_fast():
         render_diffraction(pair, 48000.0, C, cfg)
         best = min(best, time.perf_counter() - t)
     assert best < 0.2
+
+
+# --------------------------------------------------------------------------------------------
+# the fast rules used for rendering, against the full-accuracy ones
+# --------------------------------------------------------------------------------------------
+
+FS = 48000.0
+STEP = 1.0 / (RenderConfig().oversample * FS)
+
+
+def _near_e2_boundary(delta, d=0.3, r_r=1.2):
+    """Receiver delta rad off the extension of the end face below the wall (theta_R = pi)."""
+    alpha = 0.5 * np.pi - (np.pi + delta)
+    return end_pair(SOURCE, r_r * np.array([np.cos(alpha), np.sin(alpha)]), d)
+
+
+def _near_e1_boundary(delta, d=0.3, r_s=1.1):
+    """Source delta rad off the extension of the end face above the wall (theta_S = pi)."""
+    th_s = np.pi + delta
+    src = np.array([0.0, d]) + r_s * np.array(
+        [np.cos(th_s - 0.5 * np.pi), np.sin(th_s - 0.5 * np.pi)]
+    )
+    return end_pair(src, _receiver(-140.0), d)
+
+
+FAST_CASES = {
+    # the receiver 1e-3 rad from edge 2's shadow boundary, on either side (and closer)
+    "receiver 1e-3 in shadow": _near_e2_boundary(1e-3),
+    "receiver 1e-3 lit": _near_e2_boundary(-1e-3),
+    "receiver 1e-6 in shadow": _near_e2_boundary(1e-6),
+    # the source near edge 1's boundary
+    "source 1e-3 dark": _near_e1_boundary(1e-3),
+    "source 1e-3 sees E2": _near_e1_boundary(-1e-3),
+    # close edges: adjacent corners of a thin wall end, f_plane = 1/2
+    "end 0.02 m": end_pair(SOURCE, _receiver(-140.0), 0.02),
+    "end 0.02 m near boundary": _near_e2_boundary(1e-3, d=0.02),
+    "end 0.1 m": end_pair(SOURCE, _receiver(-100.0), 0.1),
+    "end 0.3 m deep shadow": end_pair(SOURCE, _receiver(-30.0), 0.3),
+    # distant edges: two thin screens 3 m apart
+    "screens 3 m apart": EdgePairGeometry(1.0, 2.0, 3.0, 4.0, 0.7, 1.5, 5.0, 0.0, THIN, THIN),
+    "screens 3 m apart, near boundary": EdgePairGeometry(
+        1.0, np.pi + 0.3, 3.0, 4.0, 2.0, 1.5, np.pi + 2.0 + 1e-3, 0.0, THIN, THIN
+    ),
+    # dz != 0: floor and ceiling images
+    "end 0.02 m, dz 0.9": end_pair(SOURCE, _receiver(-170.0), 0.02, dz=0.9),
+    "end 0.1 m, dz 2.4": end_pair(SOURCE, _receiver(-140.0), 0.1, dz=2.4),
+    "screens 3 m apart, dz 3": EdgePairGeometry(
+        1.0, 0.5, 3.0, 3.64, 1.0, 1.5, 5.0, 3.0, THIN, THIN
+    ),
+    "corner and screen, dz -3.1": EdgePairGeometry(
+        1.1, 0.9, 0.6, 4.4, 1.2, 1.4, 3.9, -3.1, THIN, CORNER, False
+    ),
+}
+
+
+def _rendered(fine):
+    """Fine-grid bins ``(m0, values)`` rendered at 48 kHz as render_diffraction does."""
+    m0, vals = fine
+    cfg = RenderConfig()
+    p, k = cfg.oversample, cfg.half_width
+    m_start = p * (m0 // p)
+    kernel = sinc_kernel((np.arange(2 * p * k + 1) - p * k) / p, k, cfg.kaiser_beta)
+    y = upfirdn(kernel, np.concatenate([np.zeros(m0 - m_start), vals]), up=1, down=p)
+    return m_start // p - k, y
+
+
+@pytest.mark.parametrize("name", list(FAST_CASES))
+def test_fast_rules_render_like_the_full_accuracy_ones(name):
+    """The rendered pair response with the rules sized for the fine grid (what render.py uses)
+    against the full-accuracy quadrature: within 1e-3 of its peak (measured: <= 3e-5).
+
+    The onset falls at the start, the middle and the end of its fine bin.
+    """
+    g = FAST_CASES[name]
+    for frac in (1e-3, 0.5, 0.999):
+        # emission time putting the first bin's upper edge frac * STEP after the onset
+        tau = g.onset_distance() / C
+        t_offset = (np.ceil(tau / STEP) + 0.5 - frac) * STEP - tau
+        dur = RenderConfig().diffraction_duration
+        fast = btm2_fine_responses([g], C, STEP, dur, [t_offset])[0]
+        ref = btm2_fine_response(g, C, STEP, dur, t_offset, fast=False)
+        (n_fast, y_fast), (n_ref, y_ref) = _rendered(fast), _rendered(ref)
+        assert n_fast == n_ref
+        assert len(y_fast) == len(y_ref)
+        assert np.max(np.abs(y_fast - y_ref)) < 1e-3 * np.max(np.abs(y_ref)), frac
+
+
+def test_fast_rules_batch_is_bit_for_bit_each_alone_and_reciprocal():
+    """btm2_fine_responses evaluates all the pairs in one pass: each result equals its own
+    evaluation alone exactly, and the fast rules keep reciprocity to rounding."""
+    geoms = list(FAST_CASES.values())
+    offsets = list(np.linspace(0.0, 1e-4, len(geoms)))
+    together = btm2_fine_responses(geoms, C, STEP, 0.005, offsets)
+    for g, t, (m0, vals) in zip(geoms, offsets, together, strict=True):
+        alone = btm2_fine_responses([g], C, STEP, 0.005, [t])[0]
+        assert alone[0] == m0
+        np.testing.assert_array_equal(alone[1], vals)
+    for g in geoms[::3]:
+        (m0, a), (m1, b) = btm2_fine_responses([g, g.reversed()], C, STEP, 0.005)
+        assert m0 == m1
+        np.testing.assert_allclose(b, a, rtol=0, atol=1e-10 * np.abs(a).max())
 
 
 # --------------------------------------------------------------------------------------------

@@ -61,13 +61,36 @@ integrals of the smooth function 2 u h2(u^2) in u = sqrt(s), done by
 piecewise Legendre interpolation on geometric panels in u and exact
 integration over each bin.
 
+Two sets of rules. :func:`btm2_bin_integrals` (and :func:`btm2_response`,
+:func:`btm2_transfer_function`) refine for full accuracy (~1e-6): one phi
+rule, refined for the largest radius, for all times. For rendering,
+:func:`btm2_fine_responses` sizes the rules to the fine time grid: u panels
+only down to 1e-3 of one bin's sqrt(step) (earlier detail is seen only through
+the first bin's integral), and a phi rule per u panel refined for that panel's
+radius, since a feature's angular width shrinks like 1/rho (near the onset the
+integrand is smooth in phi and a periodic trapezoidal rule of 8–30 nodes is
+exact to rounding). With all of a render call's edge pairs evaluated in one
+vectorised pass that is ~15x faster per path (~5x for a path alone), and the
+rendered responses stay within 3e-5 of their peak of the full-accuracy ones
+(tests/test_btm2.py pins 1e-3).
+
+Limitation of both: the phi rules are refined toward straight lines through the
+stationary point. When |dz| is many times the plan length L and the legs are
+short (|dz| > ~15 L: e.g. a ceiling image with source and receiver within
+~20 cm of the edges), the lines where a leg's height change vanishes (a
+sharp bend of m, e or l, at a distance from the stationary point) carry
+features the rules do not follow; both sets then lose accuracy (a few 1e-3 of
+the peak at |dz| ~ 25 L).
+
 All functions are pure; lengths in metres, times in seconds, angles in radians.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.polynomial import legendre as npleg
@@ -190,32 +213,41 @@ class EdgePairGeometry:
 # --------------------------------------------------------------------------------------------
 
 
-def _wrap(x):
-    """Wrap to (-pi, pi]."""
-    return np.pi - np.mod(np.pi - x, 2.0 * np.pi)
-
-
 def _beta_constants(nu: float, phis) -> tuple[np.ndarray, np.ndarray, float]:
     """Numerators sin(nu phi) and denominator constants 2 sin^2(nu phi / 2) of the beta sum.
 
     Terms with the same denominator (a point on a face pairs them up) are merged by adding
     their numerators. Also returns the smallest nonzero |nu phi| mod 2 pi.
     """
-    eps = _wrap(nu * np.asarray(phis, dtype=float))
-    sin_eps = np.sin(eps)
-    two_sin2 = 2.0 * np.sin(0.5 * eps) ** 2
-    live = np.abs(sin_eps) > 0.0
-    eps_min = float(np.min(np.abs(eps[live]))) if live.any() else np.pi
     dens: list[float] = []
     nums: list[float] = []
-    for se, ts in zip(sin_eps[live], two_sin2[live], strict=True):
+    eps_min = np.pi
+    for p in phis:
+        eps = np.pi - (np.pi - nu * float(p)) % (2.0 * np.pi)  # wrapped to (-pi, pi]
+        se = math.sin(eps)
+        if not abs(se) > 0.0:
+            continue
+        ts = 2.0 * math.sin(0.5 * eps) ** 2
+        eps_min = min(eps_min, abs(eps))
         hit = [i for i, t in enumerate(dens) if abs(t - ts) <= 1e-15 * max(t, ts, 1e-300)]
         if hit:
-            nums[hit[0]] += float(se)
+            nums[hit[0]] += se
         else:
-            dens.append(float(ts))
-            nums.append(float(se))
-    return np.array(nums), np.array(dens), eps_min
+            dens.append(ts)
+            nums.append(se)
+    return np.array(nums), np.array(dens), float(eps_min)
+
+
+def _pair_beta_constants(geom: EdgePairGeometry):
+    """:func:`_beta_constants` of both edges, ``(beta1's, beta2's)``."""
+    out = []
+    for nu, a, b in (
+        (geom.nu1, geom.theta_s, geom.theta_21),
+        (geom.nu2, geom.theta_12, geom.theta_r),
+    ):  # the angles of phis1() and phis2(), as floats
+        phis = (np.pi + (a + b), np.pi + (a - b), np.pi + (-a + b), np.pi + (-a - b))
+        out.append(_beta_constants(nu, phis))
+    return tuple(out)
 
 
 def _beta(x, nu: float, sin_eps, two_sin2):
@@ -227,7 +259,7 @@ def _beta(x, nu: float, sin_eps, two_sin2):
     sh2 = 2.0 * np.sinh(nu * np.arcsinh(x)) ** 2
     out = np.zeros_like(sh2)
     for se, ts in zip(sin_eps, two_sin2, strict=True):
-        if se != 0.0:
+        if np.ndim(se) or se != 0.0:
             out += se / (sh2 + ts)
     return out
 
@@ -255,27 +287,33 @@ class _Frame:
     n2: np.ndarray  # (2,) eta2 = 0 on n2 . zeta = 0
 
 
+_GRAD = np.array([[1.0, 0.0], [-1.0, 1.0], [0.0, -1.0]])  # m: z1 - zS, e: z2 - z1, l: zR - z2
+_GRAD.setflags(write=False)
+
+
 def _frame(geom: EdgePairGeometry) -> _Frame:
     """Stationary point, segment data, whitening and the eta = 0 lines of a geometry."""
     rs, d, rr = geom.r_s, geom.r_12, geom.r_r
-    a_len = np.array([rs, d, rr])
     slope = geom.dz / geom.plan_length  # dz / L, the same on all three legs
-    delta_star = a_len * slope
-    len_star = a_len * np.sqrt(1.0 + slope * slope)
-    # m: z1 - zS, e: z2 - z1, l: zR - z2
-    grad = np.array([[1.0, 0.0], [-1.0, 1.0], [0.0, -1.0]])
+    root = math.sqrt(1.0 + slope * slope)
     # Hessian of c tau at the stationary point: sum_i A_i^2 / len_i^3 g_i g_i^T
-    curv = a_len**2 / len_star**3
-    hess = (grad.T * curv) @ grad
-    lam, vec = np.linalg.eigh(hess)
-    w = vec / np.sqrt(lam)[None, :]  # W^T H W = I
+    c0, c1, c2 = (1.0 / (a * root**3) for a in (rs, d, rr))
+    h00, h01, h11 = c0 + c1, -c1, c1 + c2
+    det = c0 * c1 + c0 * c2 + c1 * c2  # h00 h11 - h01^2, without cancellation
+    lam_big = 0.5 * (h00 + h11) + math.hypot(0.5 * (h00 - h11), h01)
+    lam_small = det / lam_big
+    th = 0.5 * math.atan2(2.0 * h01, h00 - h11)  # direction of the larger eigenvalue
+    ct, st = math.cos(th), math.sin(th)
+    # W^T H W = I: columns are the eigenvectors (smaller eigenvalue first) / sqrt(lambda)
+    a_small, a_big = 1.0 / math.sqrt(lam_small), 1.0 / math.sqrt(lam_big)
+    w = np.array([[-st * a_small, ct * a_big], [ct * a_small, st * a_big]])
     return _Frame(
-        a_len=a_len,
-        delta_star=delta_star,
-        len_star=len_star,
-        grad=grad,
+        a_len=np.array([rs, d, rr]),
+        delta_star=np.array([rs * slope, d * slope, rr * slope]),
+        len_star=np.array([rs * root, d * root, rr * root]),
+        grad=_GRAD,
         w=w,
-        det_w=float(abs(np.linalg.det(w))),
+        det_w=1.0 / math.sqrt(det),
         n1=np.array([-(rs + d), rs]),
         n2=np.array([rr, -(d + rr)]),
     )
@@ -285,6 +323,89 @@ def _frame(geom: EdgePairGeometry) -> _Frame:
 def _gauss_legendre(n: int):
     """Gauss–Legendre nodes and weights on [-1, 1] (cached)."""
     return npleg.leggauss(n)
+
+
+@lru_cache(maxsize=16)
+def _legendre_tables(n: int):
+    """Tables for Legendre series of degree n - 1 on [-1, 1] known at the n Gauss nodes.
+
+    Returns (cached) the (n, n) map from the weighted values to the Legendre
+    coefficients, and the (n, n + 1) map from those to the power-series coefficients
+    of the antiderivative from -1.
+    """
+    x, _ = _gauss_legendre(n)
+    to_coef = npleg.legvander(x, n - 1) * ((2 * np.arange(n) + 1) / 2.0)[None, :]
+    anti = np.zeros((n, n + 1))
+    for k in range(n):
+        pw = npleg.leg2poly(npleg.legint(np.eye(n)[k], lbnd=-1))
+        anti[k, : len(pw)] = pw
+    return to_coef, anti
+
+
+def _features(
+    geom: EdgePairGeometry, fr: _Frame, eps_mins: tuple[float, float] | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Directions of the phi rule's features and their angular widths times rho.
+
+    The four directions of the lines eta1 = 0 and eta2 = 0 (where a beta term near a
+    zone boundary is a narrow Lorentzian) and the six directions along which one leg's
+    height change is constant (m, e or l stays near its minimum; with close edges the
+    e-directions carry the response). A feature's angular half width on the level
+    curve of whitened radius rho is ``width_rho / rho``.
+
+    Parameters
+    ----------
+    eps_mins : (float, float), optional
+        The smallest |nu phi| of :func:`_beta_constants` for the two edges.
+
+    Returns
+    -------
+    dirs, width_rho : (12,) arrays
+        Directions in [0, 2 pi), radians, and widths times rho.
+    """
+    if eps_mins is None:
+        b1, b2 = _pair_beta_constants(geom)
+        eps_mins = (b1[2], b2[2])
+    slope = geom.dz / geom.plan_length
+    root = math.sqrt(1.0 + slope * slope)
+    (w00, w01), (w10, w11) = fr.w.tolist()
+    rs, d, rr = geom.r_s, geom.r_12, geom.r_r
+    dirs: list[float] = []
+    width_rho: list[float] = []
+    for (n0, n1), nu, eps_min, scale in (
+        (fr.n1.tolist(), geom.nu1, eps_mins[0], rs * d),
+        (fr.n2.tolist(), geom.nu2, eps_mins[1], d * rr),
+    ):
+        eta_w = 2.0 * abs(math.sin(0.5 * eps_min)) / nu  # half width of the Lorentzian in eta
+        wn0, wn1 = w00 * n0 + w10 * n1, w01 * n0 + w11 * n1  # W^T n
+        ang = math.atan2(wn0, -wn1)  # direction perpendicular to W^T n
+        wid = eta_w * scale * root / math.hypot(wn0, wn1)
+        dirs += [ang, ang + np.pi]
+        width_rho += [wid, wid]
+    for (g0, g1), a_len in zip(fr.grad.tolist(), (rs, d, rr), strict=True):
+        wg0, wg1 = w00 * g0 + w10 * g1, w01 * g0 + w11 * g1
+        ang = math.atan2(wg0, -wg1)
+        wid = a_len / math.hypot(wg0, wg1)
+        dirs += [ang, ang + np.pi]
+        width_rho += [wid, wid]
+    return np.mod(np.array(dirs), 2.0 * np.pi), np.array(width_rho)
+
+
+def _breakpoints(dirs, widths) -> tuple[list[float], list[float]]:
+    """Sorted directions, coincident ones (within 1e-9 rad) merged to the narrowest width."""
+    order = np.argsort(dirs)
+    keep_d: list[float] = []
+    keep_w: list[float] = []
+    for dd, ww in zip(np.asarray(dirs)[order], np.asarray(widths)[order], strict=True):
+        if keep_d and dd - keep_d[-1] < 1e-9:
+            keep_w[-1] = min(keep_w[-1], float(ww))
+        else:
+            keep_d.append(float(dd))
+            keep_w.append(float(ww))
+    if len(keep_d) > 1 and keep_d[0] + 2.0 * np.pi - keep_d[-1] < 1e-9:
+        keep_w[0] = min(keep_w[0], keep_w.pop())
+        keep_d.pop()
+    return keep_d, keep_w
 
 
 def _phi_rule(
@@ -297,53 +418,16 @@ def _phi_rule(
 ):
     """Quadrature nodes and weights in phi over [0, 2 pi), refined toward the features.
 
-    Breakpoints: the four directions of the lines eta1 = 0 and eta2 = 0 (where a
-    beta term near a zone boundary is a narrow Lorentzian) and the six directions
-    along which one leg's height change is constant (m, e or l stays near its
-    minimum; with close edges the e-directions carry the response). Each half
-    arc is split into panels shrinking geometrically toward its breakpoint,
-    down to a fraction of the feature's angular width at ``rho_max``.
+    Breakpoints at all the directions of :func:`_features`. Each half arc is split
+    into panels shrinking geometrically toward its breakpoint, down to a fraction of
+    the feature's angular width at ``rho_max``.
 
     Returns
     -------
     phi, weight : (P,) arrays
     """
-    slope = geom.dz / geom.plan_length
-    root = np.sqrt(1.0 + slope * slope)
-    feats: list[tuple[float, float]] = []  # (direction, angular width at rho_max)
-    for nvec, nu, phis, scale in (
-        (fr.n1, geom.nu1, geom.phis1(), geom.r_s * geom.r_12),
-        (fr.n2, geom.nu2, geom.phis2(), geom.r_12 * geom.r_r),
-    ):
-        _, _, eps_min = _beta_constants(nu, phis)
-        eta_w = 2.0 * abs(np.sin(0.5 * eps_min)) / nu  # half width of the Lorentzian in eta
-        wn = fr.w.T @ nvec
-        wnorm = float(np.hypot(*wn))
-        ang = float(np.arctan2(wn[0], -wn[1]))  # direction perpendicular to W^T n
-        width = eta_w * scale * root / (wnorm * rho_max)
-        feats += [(ang, width), (ang + np.pi, width)]
-    for i in range(3):
-        wg = fr.w.T @ fr.grad[i]
-        wnorm = float(np.hypot(*wg))
-        ang = float(np.arctan2(wg[0], -wg[1]))
-        width = fr.a_len[i] / (wnorm * rho_max)
-        feats += [(ang, width), (ang + np.pi, width)]
-    dirs = np.mod(np.array([f[0] for f in feats]), 2.0 * np.pi)
-    widths = np.array([f[1] for f in feats])
-    order = np.argsort(dirs)
-    dirs, widths = dirs[order], widths[order]
-    # merge coincident breakpoints, keeping the narrowest feature
-    keep_d: list[float] = []
-    keep_w: list[float] = []
-    for dd, ww in zip(dirs, widths, strict=True):
-        if keep_d and dd - keep_d[-1] < 1e-9:
-            keep_w[-1] = min(keep_w[-1], ww)
-        else:
-            keep_d.append(float(dd))
-            keep_w.append(float(ww))
-    if len(keep_d) > 1 and keep_d[0] + 2.0 * np.pi - keep_d[-1] < 1e-9:
-        keep_w[0] = min(keep_w[0], keep_w.pop())
-        keep_d.pop()
+    dirs, width_rho = _features(geom, fr)
+    keep_d, keep_w = _breakpoints(dirs, width_rho / rho_max)
     bd = np.array(keep_d)
     bw = np.array(keep_w)
     nxt_d = np.append(bd[1:], bd[0] + 2.0 * np.pi)
@@ -366,7 +450,34 @@ def _phi_rule(
     return np.concatenate(nodes), np.concatenate(weights)
 
 
-def _level(fr: _Frame, k, rho):
+class _Consts(NamedTuple):
+    """Constants of the level function and the integrand.
+
+    Floats for one geometry, or arrays broadcast against the quadrature points for a
+    batch of geometries.
+    """
+
+    legs: tuple  # per leg i (m, e, l): (A_i^2, delta*_i, len*_i)
+    a_len: tuple  # (r_S, r_12, r_R)
+    nu1: Any
+    nu2: Any
+    beta1: tuple  # (numerators, denominators) of beta1's terms, as sequences
+    beta2: tuple
+
+
+def _consts(geom: EdgePairGeometry, fr: _Frame, betas=None) -> _Consts:
+    """:class:`_Consts` of one geometry (``betas``: its two :func:`_beta_constants`)."""
+    if betas is None:
+        betas = _pair_beta_constants(geom)
+    a_len = tuple(fr.a_len.tolist())
+    legs = _consts_legs(fr)
+    (se1, ts1, _), (se2, ts2, _) = betas
+    return _Consts(
+        legs, a_len, geom.nu1, geom.nu2, (se1.tolist(), ts1.tolist()), (se2.tolist(), ts2.tolist())
+    )
+
+
+def _level(legs, k, rho):
     """The level function c (tau - tau0) and its derivative along rays, stable near rho = 0.
 
     With x_i = delta*_i + rho k_i and len_i = sqrt(A_i^2 + x_i^2), the terms linear in
@@ -379,23 +490,25 @@ def _level(fr: _Frame, k, rho):
 
     Parameters
     ----------
-    k : (P, 3) array
-    rho : (P, N) array
+    legs : sequence of three (A_i^2, delta*_i, len*_i)
+        Floats, or arrays broadcast against ``rho`` (:class:`_Consts`).
+    k : sequence of three arrays
+        d(height change of leg i)/d rho along each ray, broadcast against ``rho``.
+    rho : array
 
     Returns
     -------
-    f, fp : (P, N) arrays, metres and metres per unit rho.
+    f, fp : arrays of the shape of ``rho``, metres and metres per unit rho.
     """
     f = np.zeros_like(rho)
     fp = np.zeros_like(rho)
-    for i in range(3):
-        a2, ds, ls = fr.a_len[i] ** 2, fr.delta_star[i], fr.len_star[i]
-        ki = k[:, i : i + 1]
+    for i, (a2, ds, ls) in enumerate(legs):
+        ki = k[i]
         rk = rho * ki
-        if ds == 0.0:  # source and receiver at one height: len* = A, x = rho k
+        if np.ndim(ds) == 0 and ds == 0.0:  # source and receiver at one height: len* = A
             ln = np.sqrt(a2 + rk * rk)
             f += rk * rk / (ln + ls)
-            fp += ki * rk / ln
+            fp += ki * (rk / ln)  # (rounded as the general case with delta* = 0)
             continue
         x = ds + rk
         ln = np.sqrt(a2 + x * x)
@@ -406,7 +519,7 @@ def _level(fr: _Frame, k, rho):
     return f, fp
 
 
-def _solve_rho(fr: _Frame, k, cs):
+def _solve_rho(legs, k, cs, tol: float = 1e-11, freeze: bool = False):
     """Radius rho on each ray where c (tau - tau0) = cs, by Newton's method.
 
     c tau is convex along every ray from its minimum, so Newton's iterates
@@ -414,37 +527,108 @@ def _solve_rho(fr: _Frame, k, cs):
 
     Parameters
     ----------
-    k : (P, 3) array
+    legs : see :func:`_level`
+    k : sequence of three arrays
         d(height change of leg i)/d rho along each ray.
-    cs : (N,) array
-        c s, metres (>= 0).
+    cs : array
+        c s, metres (>= 0), broadcast against ``k[0]``.
+    tol : float
+        Relative size of the last Newton step.
+    freeze : bool
+        Stop each point at its own convergence (its result then does not depend on the
+        other points solved with it), instead of iterating all until all converged.
 
     Returns
     -------
-    rho, fp : (P, N) arrays
+    rho, fp : arrays of the broadcast shape
         The root and d(m + e + l)/d rho there.
     """
-    kabs = np.abs(k).sum(axis=1)[:, None]  # asymptotic slope
+    kabs = np.abs(k[0]) + np.abs(k[1]) + np.abs(k[2])  # asymptotic slope
     a = kabs**2
-    target = cs[None, :]
     # Newton on H(f) = sqrt(f (f + 2a)), a = K^2: for the model level function
     # sqrt(a^2 + K^2 rho^2) - a (curvature 1 at the minimum, slope K far out) H = K rho,
     # so H is close to linear in rho both near the onset and in the tail.
-    h_target = np.sqrt(target * (target + 2.0 * a))
+    h_target = np.sqrt(cs * (cs + 2.0 * a))
     rho = h_target / kabs
+    active = np.ones(rho.shape, dtype=bool)
+    fp_out = np.zeros_like(rho)
     for _ in range(40):
-        f, fp = _level(fr, k, rho)
+        f, fp = _level(legs, k, rho)
         h = np.sqrt(f * (f + 2.0 * a))
         hp = (f + a) * fp / np.maximum(h, 1e-300)
         step = (h - h_target) / np.where(hp > 0, hp, np.inf)
-        rho = np.clip(rho - step, 0.5 * rho, 2.0 * rho)
-        if np.all(np.abs(step) <= 1e-11 * rho):
+        new = np.clip(rho - step, 0.5 * rho, 2.0 * rho)
+        done = np.abs(step) <= tol * new
+        if not freeze:
+            rho, fp_out = new, fp
+            if np.all(done):
+                break
+            continue
+        rho = np.where(active, new, rho)
+        fp_out = np.where(active, fp, fp_out)
+        active &= ~done
+        if not active.any():
             break
-    return rho, fp
+    return rho, fp_out
+
+
+def _integrand(cn: _Consts, k, n1d, n2d, cs, c: float, tol: float = 1e-11, freeze: bool = False):
+    """F c rho / (d(c tau)/d rho) of eq. (2) on the level curves c s, at given directions.
+
+    Parameters
+    ----------
+    cn : _Consts
+    k : sequence of three arrays
+        W (cos phi, sin phi) mapped to the legs' height changes (``grad @ W @ dir``).
+    n1d, n2d : arrays
+        ``n1 . W dir`` and ``n2 . W dir``, broadcast like ``k[0]``.
+    cs : array
+        c s, metres, broadcast against ``k[0]``.
+    tol, freeze
+        Newton's tolerance and mode (:func:`_solve_rho`).
+
+    Returns
+    -------
+    numpy.ndarray
+        The integrand, of the broadcast shape, 1/(m s) per unit phi (without K |det W|).
+    """
+    rho, dlen = _solve_rho(cn.legs, k, cs, tol, freeze)
+    rs, d, rr = cn.a_len
+    a = cn.legs[0][1] + rho * k[0]  # z1 - zS
+    b = cn.legs[1][1] + rho * k[1]  # z2 - z1
+    cc = cn.legs[2][1] + rho * k[2]  # zR - z2
+    m = np.sqrt(cn.legs[0][0] + a * a)
+    e = np.sqrt(cn.legs[1][0] + b * b)
+    l_ = np.sqrt(cn.legs[2][0] + cc * cc)
+    # sinh(eta/2) from the exact identities
+    #   cosh(eta1) - 1 = (r_S b - a r_12)^2 / (r_S r_12 (m e + a b + r_S r_12))
+    #   cosh(eta2) - 1 = (r_12 c - r_R b)^2 / (r_12 r_R (e l + b c + r_12 r_R))
+    # with a = z1 - zS, b = z2 - z1, c = zR - z2; the numerators are n_i . zeta.
+    x1 = n1d * rho / np.sqrt(2.0 * rs * d * (m * e + a * b + rs * d))
+    x2 = n2d * rho / np.sqrt(2.0 * d * rr * (e * l_ + b * cc + d * rr))
+    f = _beta(x1, cn.nu1, *cn.beta1) * _beta(x2, cn.nu2, *cn.beta2) / (m * e * l_)
+    # at s = 0 the ratio rho / dlen -> 1 (whitened curvature 1)
+    return np.where(rho > 0, f * (c * rho / np.maximum(dlen, 1e-300)), f * c)
+
+
+def _consts_legs(fr: _Frame) -> tuple:
+    """The ``legs`` of :class:`_Consts` of a frame."""
+    return tuple(
+        (a * a, ds, ls)
+        for a, ds, ls in zip(
+            fr.a_len.tolist(), fr.delta_star.tolist(), fr.len_star.tolist(), strict=True
+        )
+    )
+
+
+def _directions(fr: _Frame, phi):
+    """``k``, ``n1 . W dir`` and ``n2 . W dir`` of the rays at angles ``phi`` ``(P,)``."""
+    dirs = fr.w @ np.stack([np.cos(phi), np.sin(phi)])  # (2, P): zeta per unit rho
+    return (fr.grad @ dirs).T, fr.n1 @ dirs, fr.n2 @ dirs
 
 
 def btm2_response(geom: EdgePairGeometry, s, c: float, rho_max: float | None = None, n_gl: int = 6):
-    """The second-order impulse response h2(tau0 + s), eq. (2).
+    """The second-order impulse response h2(tau0 + s), eq. (2), at full accuracy.
 
     Parameters
     ----------
@@ -472,37 +656,18 @@ def btm2_response(geom: EdgePairGeometry, s, c: float, rho_max: float | None = N
     if rho_max is None:
         rho_max = _rho_scale(fr, float(cs.max()))
     phi, wphi = _phi_rule(geom, fr, rho_max, n_gl)
-    dirs = fr.w @ np.stack([np.cos(phi), np.sin(phi)])  # (2, P): zeta per unit rho
-    k = (fr.grad @ dirs).T  # (P, 3)
-    rho, dlen = _solve_rho(fr, k, cs)
-    x = fr.delta_star[None, :, None] + rho[:, None, :] * k[:, :, None]  # (P, 3, N) heights
-    ln = np.sqrt((fr.a_len**2)[None, :, None] + x * x)
-    m, e, l_ = ln[:, 0], ln[:, 1], ln[:, 2]
-    a, b, cc = x[:, 0], x[:, 1], x[:, 2]
-    rs, d, rr = fr.a_len
-    # sinh(eta/2) from the exact identities
-    #   cosh(eta1) - 1 = (r_S b - a r_12)^2 / (r_S r_12 (m e + a b + r_S r_12))
-    #   cosh(eta2) - 1 = (r_12 c - r_R b)^2 / (r_12 r_R (e l + b c + r_12 r_R))
-    # with a = z1 - zS, b = z2 - z1, c = zR - z2; the numerators are n_i . zeta.
-    q1 = (fr.n1 @ dirs)[:, None] * rho
-    q2 = (fr.n2 @ dirs)[:, None] * rho
-    x1 = q1 / np.sqrt(2.0 * rs * d * (m * e + a * b + rs * d))
-    x2 = q2 / np.sqrt(2.0 * d * rr * (e * l_ + b * cc + d * rr))
-    se1, ts1, _ = _beta_constants(geom.nu1, geom.phis1())
-    se2, ts2, _ = _beta_constants(geom.nu2, geom.phis2())
-    beta1 = _beta(x1, geom.nu1, se1, ts1)
-    beta2 = _beta(x2, geom.nu2, se2, ts2)
-    integrand = beta1 * beta2 / (m * e * l_) * (c * rho / np.maximum(dlen, 1e-300))
-    # at s = 0 the ratio rho / dlen -> 1 (whitened curvature 1)
-    integrand = np.where(rho > 0, integrand, beta1 * beta2 / (m * e * l_) * c)
+    k, n1d, n2d = _directions(fr, phi)
+    ks = tuple(ki[:, None] for ki in k.T)
+    integrand = _integrand(_consts(geom, fr), ks, n1d[:, None], n2d[:, None], cs[None, :], c)
     return geom.prefactor() * fr.det_w * (wphi @ integrand)
 
 
 def _rho_scale(fr: _Frame, cs_max: float) -> float:
     """Largest whitened radius of the level curve c (tau - tau0) = cs_max, metres^(1/2)."""
     phi = np.linspace(0.0, 2.0 * np.pi, 64, endpoint=False)
-    k = (fr.grad @ (fr.w @ np.stack([np.cos(phi), np.sin(phi)]))).T
-    rho, _ = _solve_rho(fr, k, np.array([max(cs_max, 1e-300)]))
+    k = _directions(fr, phi)[0]
+    ks = tuple(ki[:, None] for ki in k.T)
+    rho, _ = _solve_rho(_consts_legs(fr), ks, np.array([max(cs_max, 1e-300)]))
     return float(rho.max())
 
 
@@ -513,8 +678,37 @@ def _u_panels(u_max: float, u_min_rel: float = 1e-5, ratio: float = 2.5) -> np.n
     return np.concatenate([[0.0], u_min * ratio ** np.arange(n), [u_max]])
 
 
+def _bins_from_nodes(g, cuts, u_edges, n_u: int) -> np.ndarray:
+    """Bin integrals of g(u) = 2 u h2(u^2) given at the Gauss nodes of the u panels.
+
+    On each panel g is interpolated by a Legendre series of degree ``n_u - 1`` (exact
+    discrete transform) and integrated exactly over each bin.
+    """
+    _, wq = _gauss_legendre(n_u)
+    to_coef, anti_map = _legendre_tables(n_u)
+    lo, hi = cuts[:-1], cuts[1:]
+    mid, rad = 0.5 * (lo + hi), 0.5 * (hi - lo)
+    # power series in x of the antiderivative from -1 on each panel, times the half width
+    anti = ((g * wq[None, :]) @ to_coef @ anti_map) * rad[:, None]  # (Q, n_u + 1)
+    panel_total = anti.sum(axis=1)  # its value at x = 1
+    before = np.concatenate([[0.0], np.cumsum(panel_total)])
+    idx = np.clip(np.searchsorted(cuts, u_edges, side="right") - 1, 0, len(lo) - 1)
+    xe = np.clip((u_edges - mid[idx]) / rad[idx], -1.0, 1.0)
+    coef = anti[idx]
+    cum = coef[:, n_u].copy()
+    for j in range(n_u - 1, -1, -1):  # Horner
+        cum *= xe
+        cum += coef[:, j]
+    return np.diff(cum + before[idx])
+
+
 def btm2_bin_integrals(
-    geom: EdgePairGeometry, s_edges, c: float, n_u: int = 8, n_gl: int = 6
+    geom: EdgePairGeometry,
+    s_edges,
+    c: float,
+    n_u: int = 8,
+    n_gl: int = 6,
+    resolution: float | None = None,
 ) -> np.ndarray:
     """Integral of the second-order response over time bins after its onset.
 
@@ -530,9 +724,14 @@ def btm2_bin_integrals(
     c : float
         Speed of sound, m/s.
     n_u : int
-        Gauss–Legendre nodes per u panel.
+        Gauss–Legendre nodes per u panel (full accuracy only).
     n_gl : int
-        Gauss–Legendre nodes per phi panel.
+        Gauss–Legendre nodes per phi panel (full accuracy only).
+    resolution : float, optional
+        The time resolution the bins are needed at, seconds (the bin width of a
+        uniform grid). Given, the rules are sized for it (:func:`_fast_batch`, as
+        :func:`btm2_fine_responses`): a response rendered from such bins is accurate to
+        ~3e-5 of its peak. None (default): full accuracy, ~1e-6.
 
     Returns
     -------
@@ -544,27 +743,291 @@ def btm2_bin_integrals(
         raise ValueError("s_edges must be non-negative and increasing")
     if s_edges[-1] <= 0:
         return np.zeros(len(s_edges) - 1)
+    if resolution is not None:
+        return _fast_batch([geom], [s_edges], c, resolution)[0]
     u_edges = np.sqrt(s_edges)
     cuts = _u_panels(float(u_edges[-1]))
-    x, wq = _gauss_legendre(n_u)
+    x, _ = _gauss_legendre(n_u)
     lo, hi = cuts[:-1], cuts[1:]
-    mid, rad = 0.5 * (lo + hi), 0.5 * (hi - lo)
-    u = mid[:, None] + rad[:, None] * x[None, :]  # (Q, n_u)
+    u = 0.5 * (lo + hi)[:, None] + 0.5 * (hi - lo)[:, None] * x[None, :]  # (Q, n_u)
     fr = _frame(geom)
     rho_max = _rho_scale(fr, c * float(s_edges[-1]))
     g = 2.0 * u * btm2_response(geom, (u * u).ravel(), c, rho_max, n_gl).reshape(u.shape)
-    # Legendre coefficients of the interpolant on each panel (exact discrete transform)
-    deg = np.arange(n_u)
-    vander = npleg.legvander(x, n_u - 1)  # (n_u, n_u): P_k(x_j)
-    coef = (g * wq[None, :]) @ vander * ((2 * deg + 1) / 2.0)[None, :]  # (Q, n_u)
-    # antiderivative in x from -1, times the half width
-    anti = np.stack([npleg.legint(cf, lbnd=-1) for cf in coef]) * rad[:, None]  # (Q, n_u + 1)
-    panel_total = np.array([npleg.legval(1.0, a) for a in anti])
-    before = np.concatenate([[0.0], np.cumsum(panel_total)])
-    idx = np.clip(np.searchsorted(cuts, u_edges, side="right") - 1, 0, len(lo) - 1)
-    xe = np.clip((u_edges - mid[idx]) / rad[idx], -1.0, 1.0)
-    cum = before[idx] + np.einsum("ij,ij->i", anti[idx], npleg.legvander(xe, n_u))
-    return np.diff(cum)
+    return _bins_from_nodes(g, cuts, u_edges, n_u)
+
+
+# --------------------------------------------------------------------------------------------
+# the fast rules, for rendering
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _FastRule:
+    """Parameters of the fast evaluation of the bin integrals (:func:`_fast_batch`).
+
+    Chosen on the geometries of tests/test_btm2.py and of the built-in scenes: the
+    rendered responses stay within 3e-5 of their peak of the full-accuracy ones
+    (within 2e-4 for random geometries down to 2 cm from the edges with |dz| < 12 L).
+    """
+
+    u_floor: float = 1e-3  # first u panel [0, u_floor sqrt(resolution)]
+    u_ratio_lo: float = 8.0  # geometric ratio of the u panels up to sqrt(resolution)
+    u_ratio: float = 3.0  # and beyond
+    n_u: int = 8  # Gauss nodes per u panel
+    n_gl: int = 6  # Gauss nodes per phi panel
+    phi_ratio: float = 3.0  # geometric ratio of the phi panels toward a narrow feature
+    resolve: float = 2.0  # the first phi panel is the feature's width / resolve
+    narrow: float = 0.5  # features narrower than this (radians) get breakpoints
+    max_panel: float = 1.0  # longest phi panel, radians
+    n_smooth: int = 8  # fewest nodes of the periodic trapezoidal rule
+    smooth_terms: float = 14.0  # trapezoid nodes * asinh(narrowest width) at least
+    tol: float = 1e-9  # Newton's relative step at convergence
+
+
+FAST = _FastRule()
+_BATCH = 64  # most geometries evaluated in one pass
+
+
+def _fast_phi_rule(dirs, width_rho, rho: float, prm: _FastRule):
+    """Phi rule for the level curve of whitened radius ``rho``.
+
+    Gauss–Legendre panels graded geometrically toward the directions of the features
+    narrower than ``prm.narrow`` at that radius; without any, the periodic trapezoidal
+    rule (which :func:`_fast_batch` builds vectorised for all such panels at once).
+
+    Returns
+    -------
+    phi, weight : (P,) arrays
+    """
+    widths = width_rho / rho
+    narrow = widths < prm.narrow
+    if not narrow.any():
+        n = int(np.ceil(prm.smooth_terms / np.arcsinh(float(widths.min()))))
+        n = max(prm.n_smooth, n + n % 2)
+        return 2.0 * np.pi / n * np.arange(n), np.full(n, 2.0 * np.pi / n)
+    bd, bw = _breakpoints(dirs[narrow], widths[narrow])
+    nb = len(bd)
+    # a feature just across a breakpoint limits the smoothness there as its own width does
+    gaps = [(bd[(j + 1) % nb] - bd[j]) % (2.0 * np.pi) or 2.0 * np.pi for j in range(nb)]
+    bw = [min(bw[j], gaps[j], gaps[j - 1]) for j in range(nb)]
+    los: list[float] = []
+    his: list[float] = []
+    starts: list[float] = []
+    signs: list[float] = []
+    for j in range(nb):
+        a0, w0 = bd[j], bw[j]
+        a1 = bd[j + 1] if j + 1 < nb else bd[0] + 2.0 * np.pi
+        w1 = bw[j + 1] if j + 1 < nb else bw[0]
+        half = 0.5 * (a1 - a0)
+        for start, sign, wid in ((a0, 1.0, w0), (a1, -1.0, w1)):
+            cut = min(max(wid / prm.resolve, 1e-13), half)
+            prev = 0.0
+            while True:
+                los.append(prev)
+                his.append(cut)
+                starts.append(start)
+                signs.append(sign)
+                if cut >= half:
+                    break
+                prev, cut = cut, min(cut * prm.phi_ratio, cut + prm.max_panel)
+                if cut > half / (1.0 + 0.25 * (prm.phi_ratio - 1.0)):
+                    cut = half  # no sliver at the end
+    x, wq = _gauss_legendre(prm.n_gl)
+    lo, hi = np.array(los), np.array(his)
+    mid, rad = 0.5 * (lo + hi), 0.5 * (hi - lo)
+    off = mid[:, None] + rad[:, None] * x[None, :]
+    phi = np.array(starts)[:, None] + np.array(signs)[:, None] * off
+    return phi.ravel(), (rad[:, None] * wq[None, :]).ravel()
+
+
+def _fast_u_panels(u_max: float, u_res: float, prm: _FastRule) -> np.ndarray:
+    """Panel edges in u: [0, u_floor u_res], then geometric up to u_max.
+
+    The ratio is about ``u_ratio_lo`` up to u_res (inside the first bins: only their
+    integrals are seen) and ``u_ratio`` beyond.
+    """
+
+    def geometric(a: float, b: float, ratio: float) -> list[float]:
+        n = max(math.ceil(math.log(b / a) / math.log(ratio) - 0.1), 1)
+        return [a * (b / a) ** (i / n) for i in range(1, n + 1)]
+
+    u_min = prm.u_floor * u_res
+    if u_max <= u_min * prm.u_ratio_lo:
+        return np.array([0.0, u_max])
+    if u_max <= u_res * prm.u_ratio:
+        return np.array([0.0, u_min] + geometric(u_min, u_max, prm.u_ratio_lo))
+    inner = geometric(u_min, u_res, prm.u_ratio_lo)
+    return np.array([0.0, u_min] + inner + geometric(u_res, u_max, prm.u_ratio))
+
+
+def _fast_batch(geoms, s_edges_list, c: float, resolution: float, prm: _FastRule | None = None):
+    """Bin integrals as :func:`btm2_bin_integrals`, rules sized for the time resolution.
+
+    Several geometries at once. The u panels start at ``u_floor sqrt(resolution)``
+    (what happens before is seen only through the first bin's integral) and grow
+    geometrically, faster inside the first bin than after it. Each panel has its own
+    phi rule for the largest radius on it, since a feature's angular width shrinks
+    like 1/rho: near the onset the integrand is smooth in phi and a short periodic
+    trapezoidal rule is exact to rounding; later the features narrower than
+    ``prm.narrow`` get graded Gauss–Legendre panels (:func:`_fast_phi_rule`). All the
+    (phi, s) nodes of all the geometries are evaluated in one vectorised pass, and each
+    point's Newton iteration stops on its own, so a geometry's result does not depend
+    on the others in the batch (bit for bit).
+
+    Parameters
+    ----------
+    geoms : sequence of EdgePairGeometry
+    s_edges_list : sequence of arrays
+        Bin edges of each geometry, seconds after its onset (non-negative, increasing,
+        last one > 0).
+    c : float
+        Speed of sound, m/s.
+    resolution : float
+        The time resolution the bins are needed at, seconds.
+
+    Returns
+    -------
+    list of numpy.ndarray
+        Bin integrals of each geometry, 1/m.
+    """
+    prm = FAST if prm is None else prm
+    n_u = prm.n_u
+    x_u, wq = _gauss_legendre(n_u)
+    u_res = math.sqrt(resolution)
+    n_geo = len(geoms)
+    # per geometry: frame, constants, features, u panels
+    table = []  # one row per geometry: legs (9), a_len (3), W (4), n1, n2, nu1, nu2, K |det W|
+    betas, wr_l, dirs_l, cuts_l = [], [], [], []
+    n_terms = 1
+    for geom, s_edges in zip(geoms, s_edges_list, strict=True):
+        fr = _frame(geom)
+        b = _pair_beta_constants(geom)
+        betas.append(b)
+        n_terms = max(n_terms, len(b[0][0]), len(b[1][0]))
+        dirs, width_rho = _features(geom, fr, (b[0][2], b[1][2]))
+        dirs_l.append(dirs)
+        wr_l.append(width_rho)
+        cuts_l.append(_fast_u_panels(math.sqrt(float(s_edges[-1])), u_res, prm))
+        row = [v for leg in _consts_legs(fr) for v in leg] + fr.a_len.tolist()
+        row += fr.w.ravel().tolist() + fr.n1.tolist() + fr.n2.tolist()
+        row += [geom.nu1, geom.nu2, geom.prefactor() * fr.det_w]
+        table.append(row)
+    tab = np.array(table).T  # (columns, geometries)
+    n_pan = np.array([len(cu) - 1 for cu in cuts_l])
+    hi = np.concatenate([cu[1:] for cu in cuts_l])
+    lo = np.concatenate([cu[:-1] for cu in cuts_l])
+    mid, rad = 0.5 * (lo + hi), 0.5 * (hi - lo)
+    u = mid[:, None] + rad[:, None] * x_u[None, :]  # (panels, n_u)
+    geo_pan = np.repeat(np.arange(n_geo), n_pan)
+    zero_dz = [bool(np.all(tab[3 * i + 1] == 0.0)) for i in range(3)]
+
+    def legs(cols):
+        return tuple(
+            (cols[3 * i], 0.0 if zero_dz[i] else cols[3 * i + 1], cols[3 * i + 2]) for i in range(3)
+        )
+
+    def directions(cols, cos, sin):
+        w00, w01, w10, w11 = cols[12:16]
+        z1 = w00 * cos + w01 * sin
+        z2 = w10 * cos + w11 * sin
+        return (z1, z2 - z1, -z2), cols[16] * z1 + cols[17] * z2, cols[18] * z1 + cols[19] * z2
+
+    # the scale of rho on each panel: Newton on 16 rays per panel, loosely
+    ray = 2.0 * np.pi / 16 * np.arange(16)
+    cols = tab[:, geo_pan][:, :, None]  # (columns, panels, 1)
+    k_r = directions(cols, np.cos(ray)[None, :], np.sin(ray)[None, :])[0]
+    rho_r = _solve_rho(legs(cols), k_r, c * (hi * hi)[:, None], 1e-3, freeze=True)[0]
+    rho_pan = rho_r.max(axis=1)
+    # phi rules: periodic trapezoidal where no feature is narrow (vectorised), else graded
+    widths = np.array(wr_l)[geo_pan] / rho_pan[:, None]  # (panels, 12)
+    graded = (widths < prm.narrow).any(axis=1)
+    smooth = np.flatnonzero(~graded)
+    n_tr = np.ceil(prm.smooth_terms / np.arcsinh(widths[smooth].min(axis=1))).astype(int)
+    n_tr = np.maximum(prm.n_smooth, n_tr + n_tr % 2)
+    first = np.cumsum(n_tr) - n_tr
+    n_rep = np.repeat(n_tr, n_tr)
+    phis = [2.0 * np.pi * (np.arange(int(n_tr.sum())) - np.repeat(first, n_tr)) / n_rep]
+    wts = [2.0 * np.pi / n_rep]
+    pans = [np.repeat(smooth, n_tr)]
+    for q in np.flatnonzero(graded).tolist():
+        j = int(geo_pan[q])
+        ph, wt = _fast_phi_rule(dirs_l[j], wr_l[j], float(rho_pan[q]), prm)
+        phis.append(ph)
+        wts.append(wt)
+        pans.append(np.full(len(ph), q))
+    pan_node = np.concatenate(pans)
+    phi = np.concatenate(phis)
+    wphi = np.concatenate(wts)
+    # every phi node of a panel (rows) with each of the panel's n_u s nodes (columns); the
+    # constants broadcast along the rows
+    geo_node = geo_pan[pan_node]
+    cols = tab[:, geo_node][:, :, None]  # (columns, nodes, 1)
+    k, n1d, n2d = directions(cols, np.cos(phi)[:, None], np.sin(phi)[:, None])
+    # beta terms, padded with zeros to the same count
+    bt = np.zeros((4, n_terms, n_geo))
+    bt[1:4:2] = 1.0
+    for j, ((se1, ts1, _), (se2, ts2, _)) in enumerate(betas):
+        bt[0, : len(se1), j], bt[1, : len(ts1), j] = se1, ts1
+        bt[2, : len(se2), j], bt[3, : len(ts2), j] = se2, ts2
+    bt = bt[:, :, geo_node, None]
+    cn = _Consts(
+        legs=legs(cols),
+        a_len=(cols[9], cols[10], cols[11]),
+        nu1=cols[20],
+        nu2=cols[21],
+        beta1=(list(bt[0]), list(bt[1])),
+        beta2=(list(bt[2]), list(bt[3])),
+    )
+    vals = _integrand(cn, k, n1d, n2d, c * (u * u)[pan_node], c, prm.tol, freeze=True)
+    snode = (pan_node[:, None] * n_u + np.arange(n_u)[None, :]).ravel()
+    h = np.bincount(snode, weights=(wphi[:, None] * vals).ravel(), minlength=u.size)
+    g = 2.0 * u * tab[22, geo_pan][:, None] * h.reshape(u.shape)
+    # Legendre interpolants of g on each panel, integrated exactly over each bin (row by
+    # row, so that a geometry's result does not depend on the batch)
+    to_coef, anti_map = _legendre_tables(n_u)
+    gw = g * wq[None, :]
+    tr = to_coef @ anti_map
+    anti = np.zeros((n_u + 1, len(rad)))  # power series of the antiderivative from -1
+    for i in range(n_u):
+        anti += tr[i][:, None] * gw[:, i][None, :]
+    anti *= rad[None, :]
+    n_max = int(n_pan.max())
+    first_pan = np.cumsum(n_pan) - n_pan
+    totals = np.zeros((n_geo, n_max))  # P_k(1) = 1: the panels' integrals
+    totals[geo_pan, np.arange(len(rad)) - first_pan[geo_pan]] = anti.sum(axis=0)
+    before = (np.cumsum(totals, axis=1) - totals)[geo_pan, np.arange(len(rad)) - first_pan[geo_pan]]
+    out = []
+    for j, se in enumerate(s_edges_list):  # (rows of a 2-D array, or a list)
+        ue = np.sqrt(se)
+        f = int(first_pan[j])
+        idx = f + np.clip(np.searchsorted(cuts_l[j], ue, side="right") - 1, 0, n_pan[j] - 1)
+        xe = np.clip((ue - mid[idx]) / rad[idx], -1.0, 1.0)
+        cum = anti[n_u][idx]
+        for i in range(n_u - 1, -1, -1):  # Horner
+            cum *= xe
+            cum += anti[i][idx]
+        cum += before[idx]
+        out.append(np.diff(cum))
+    return out
+
+
+@lru_cache(maxsize=4)
+def _arange(n: int) -> np.ndarray:
+    """``np.arange(n)`` as floats (cached, read-only)."""
+    out = np.arange(n, dtype=float)
+    out.setflags(write=False)
+    return out
+
+
+def _fine_edges(geom: EdgePairGeometry, c: float, step: float, duration: float, t_offset: float):
+    """First fine-grid index and bin edges (seconds after the onset) of a geometry."""
+    tau0 = t_offset + geom.onset_distance() / c
+    m0 = int(np.floor(tau0 / step + 0.5))
+    n_bins = max(int(np.ceil(duration / step)), 1)
+    s_edges = np.empty(n_bins + 1)
+    s_edges[0] = 0.0
+    np.maximum((m0 + 0.5 + _arange(n_bins)) * step - tau0, 0.0, out=s_edges[1:])
+    return m0, s_edges
 
 
 def btm2_fine_response(
@@ -573,12 +1036,19 @@ def btm2_fine_response(
     step: float,
     duration: float,
     t_offset: float = 0.0,
+    fast: bool = True,
 ):
     """Second-order response integrated over the bins of a uniform fine time grid.
 
     Same grid convention as :func:`nlosloc.sim.propagation.btm.btm_fine_response`:
     grid point m stands for the bin ``[(m - 1/2) step, (m + 1/2) step)`` of
     absolute time (emission at ``t_offset``); the first bin starts at the onset.
+
+    Parameters
+    ----------
+    fast : bool
+        Rules sized for the grid step (default; :func:`btm2_fine_responses`), else
+        full accuracy (:func:`btm2_bin_integrals`).
 
     Returns
     -------
@@ -587,12 +1057,51 @@ def btm2_fine_response(
     values : (M,) array
         Bin integrals, 1/m.
     """
-    tau0 = t_offset + geom.onset_distance() / c
-    m0 = int(np.floor(tau0 / step + 0.5))
-    n_bins = max(int(np.ceil(duration / step)), 1)
-    upper = (m0 + 0.5 + np.arange(n_bins)) * step - tau0
-    s_edges = np.concatenate([[0.0], np.maximum(upper, 0.0)])
+    if fast:
+        return btm2_fine_responses([geom], c, step, duration, [t_offset])[0]
+    m0, s_edges = _fine_edges(geom, c, step, duration, t_offset)
     return m0, btm2_bin_integrals(geom, s_edges, c)
+
+
+def btm2_fine_responses(geoms, c: float, step: float, duration: float, t_offsets=None):
+    """:func:`btm2_fine_response` of several geometries, evaluated together.
+
+    The rules are sized for the grid step (see the module docstring): the rendered
+    (band-limited) response stays within ~3e-5 of its peak of the full-accuracy one
+    (tests/test_btm2.py pins 1e-3). All the geometries are evaluated in one
+    vectorised pass, which is where most of the speed comes from; each one's result
+    is independent of the others in the batch, bit for bit.
+
+    Parameters
+    ----------
+    geoms : sequence of EdgePairGeometry
+    c, step, duration
+        As :func:`btm2_fine_response`.
+    t_offsets : sequence of float, optional
+        Emission time of each geometry's path, seconds (default 0).
+
+    Returns
+    -------
+    list of (m0, values)
+    """
+    geoms = list(geoms)
+    if not geoms:
+        return []
+    if t_offsets is None:
+        t_offsets = [0.0] * len(geoms)
+    # (arrays per path rather than one 2-D array: small blocks are cheaper to allocate)
+    firsts, edges = zip(
+        *(_fine_edges(g, c, step, duration, t) for g, t in zip(geoms, t_offsets, strict=True)),
+        strict=True,
+    )
+    live = [i for i, e in enumerate(edges) if e[-1] > 0]
+    vals = [np.zeros(len(e) - 1) for e in edges]
+    for start in range(0, len(live), _BATCH):  # bounded memory for any number of paths
+        chunk = live[start : start + _BATCH]
+        batch = _fast_batch([geoms[i] for i in chunk], [edges[i] for i in chunk], c, step)
+        for i, v in zip(chunk, batch, strict=True):
+            vals[i] = v
+    return list(zip(firsts, vals, strict=True))
 
 
 def btm2_transfer_function(

@@ -4,10 +4,10 @@ A specular path of amplitude A and delay tau becomes A k(n - tau fs), with
 k(x) = sinc(x) w(x / K) a Kaiser-windowed sinc of half-width K samples
 (cut-off at Nyquist, so an integer delay renders as a single sample). A
 diffraction path is first integrated over a fine grid (``oversample`` bins
-per sample, :func:`nlosloc.sim.propagation.btm.btm_fine_response`, or for an
-edge pair :func:`nlosloc.sim.propagation.btm2.btm2_fine_response`) and each bin
-is then rendered with the same kernel, so all kinds share one band limit and
-sub-sample timing.
+per sample, :func:`nlosloc.sim.propagation.btm.btm_fine_response`, or for the
+edge pairs :func:`nlosloc.sim.propagation.btm2.btm2_fine_responses`, all of a
+``render_paths`` call's in one pass) and each bin is then rendered with the
+same kernel, so all kinds share one band limit and sub-sample timing.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ from scipy.signal import upfirdn
 from scipy.special import i0
 
 from nlosloc.sim.propagation.btm import btm_fine_response
-from nlosloc.sim.propagation.btm2 import btm2_fine_response
+from nlosloc.sim.propagation.btm2 import btm2_fine_responses
 from nlosloc.sim.propagation.paths import Path
 
 
@@ -102,20 +102,26 @@ def render_diffraction(path: Path, fs: float, c: float, cfg: RenderConfig, t_off
     taps : (N,) array
         Impulse response samples, 1/m, times the path's gain.
     """
-    p = cfg.oversample
-    step = 1.0 / (p * fs)
+    step = 1.0 / (cfg.oversample * fs)
+    dur = cfg.diffraction_duration
     if path.pair is not None:
-        m0, vals = btm2_fine_response(path.pair, c, step, cfg.diffraction_duration, t_offset)
+        m0, vals = btm2_fine_responses([path.pair], c, step, dur, [t_offset])[0]
     elif path.wedge is not None:
-        m0, vals = btm_fine_response(path.wedge, c, step, cfg.diffraction_duration, t_offset)
+        m0, vals = btm_fine_response(path.wedge, c, step, dur, t_offset)
     else:
         raise ValueError("render_diffraction: not a diffraction path (no wedge or edge pair)")
+    return _render_fine(m0, vals, path.gain, cfg)
+
+
+def _render_fine(m0: int, vals, gain: float, cfg: RenderConfig):
+    """Render fine-grid bin integrals (first bin at fine index ``m0``) at the sample rate."""
+    p = cfg.oversample
     # pad in front so the first fine bin sits at a multiple of the oversampling factor
     m_start = p * (m0 // p)
     x = np.concatenate([np.zeros(m0 - m_start), vals])
     k = cfg.half_width
     y = upfirdn(_fine_kernel(p, k, cfg.kaiser_beta), x, up=1, down=p)
-    return m_start // p - k, path.gain * y
+    return m_start // p - k, gain * y
 
 
 def render_paths(paths, fs: float, c: float, cfg: RenderConfig, t_offset: float = 0.0):
@@ -140,8 +146,19 @@ def render_paths(paths, fs: float, c: float, cfg: RenderConfig, t_offset: float 
         Impulse response, pressure per unit source amplitude at 1 m.
     """
     parts = []
+    # the edge-pair paths are evaluated together (one vectorised pass for all of them)
+    pairs = [p for p in paths if p.pair is not None]
+    if pairs:
+        step = 1.0 / (cfg.oversample * fs)
+        fine = btm2_fine_responses(
+            [p.pair for p in pairs], c, step, cfg.diffraction_duration, [t_offset] * len(pairs)
+        )
+        for p, (m0, vals) in zip(pairs, fine, strict=True):
+            parts.append(_render_fine(m0, vals, p.gain, cfg))
     for path in paths:
-        if path.wedge is None and path.pair is None:
+        if path.pair is not None:
+            continue
+        if path.wedge is None:
             parts.append(render_impulse(t_offset + path.delay(c), path.gain / path.length, fs, cfg))
         else:
             parts.append(render_diffraction(path, fs, c, cfg, t_offset))
