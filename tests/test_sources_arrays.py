@@ -161,3 +161,31 @@ def test_scene_takes_a_preset_and_channels():
     assert got == pytest.approx(dataclasses.astuple(ChannelConfig(1.0, 5e-6, 0.0, 0.0, 1e-4)))
     with pytest.raises(Exception, match=r"x.toml.*preset"):
         scene_from_dict({**data, "array": {"layout": "preset", "preset": "nope"}}, "x.toml")
+
+
+def test_coherence_floor_is_relative_for_many_pairs_and_headroom_for_few():
+    from nlosloc.audio.config import ArrivalConfig, coherence_floor
+
+    cfg = ArrivalConfig()
+    assert coherence_floor(0.40, cfg) == pytest.approx(0.48)  # 1.2 c: an 8-mic ring
+    assert coherence_floor(0.90, cfg) == pytest.approx(0.93)  # c + 0.3 (1 - c): a 4-mic square
+    assert coherence_floor(0.6, cfg) == pytest.approx(0.72)  # where the two meet
+    floors = [coherence_floor(c, cfg) for c in np.linspace(0.0, 1.0, 101)]
+    assert np.all(np.diff(floors) >= 0)
+    assert max(floors) <= 1.0
+
+
+def test_a_4_mic_square_finds_every_click_in_a_noisy_room():
+    # rooms:1 at 17 dB: with 4 mics (6 pairs) the noise's own SRP peak is 0.92-0.94, and the
+    # relative floor (1.2 x) asked for more than a perfect plane wave: no click was found
+    from nlosloc.audio.frontend import analyse_audio
+    from nlosloc.bench.suites import Case, case_scene
+
+    sc = case_scene(Case("arrays", "rooms:1", 0, array="square-46", mems=True))
+    sim = simulate(sc)
+    analyses = analyse_audio(sim.session)
+    assert len(analyses) == len(sc.events) == 5
+    for an, rec in zip(analyses, sim.events, strict=True):
+        first = min(rec.centre_paths, key=lambda p: p.length)
+        err = np.angle(np.exp(1j * (an.arrivals[0].azimuth + rec.pose[2] - first.azimuth())))
+        assert abs(np.degrees(err)) < 5.0

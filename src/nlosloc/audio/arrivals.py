@@ -33,7 +33,7 @@ from nlosloc.audio.beamform import (
     srp_phat,
     whitened_spectra,
 )
-from nlosloc.audio.config import ArrivalConfig
+from nlosloc.audio.config import ArrivalConfig, coherence_floor
 from nlosloc.audio.dirmap import NoiseReference, direction_map, srp_map
 from nlosloc.audio.onset import aic_onset, leading_edge
 from nlosloc.audio.steering import (
@@ -148,7 +148,7 @@ def extract_arrivals(
     thr = max(noise.power, 1e-300) * 10 ** (cfg.min_snr_db / 10)
     with stage(timer, "beamforming"):
         times, grid, srp, power = direction_map(seg, fs, mics, c, band, cfg, min_power=thr)
-    coh_floor = 1.2 * noise.coherence
+    coh_floor = coherence_floor(noise.coherence, cfg)
     noise_power = max(noise.power, 1e-300)
     # directional power: the window's power shared out by the SRP map
     dpow = srp * power[:, None]

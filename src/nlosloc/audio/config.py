@@ -43,6 +43,12 @@ class ArrivalConfig:
         Length of the window whose spectrum is kept.
     max_elevation : float
         With a vertical aperture, arrivals steeper than this are floor/ceiling echoes.
+    coherence_margin : float
+        A candidate's SRP-PHAT peak must exceed the noise's largest by this factor ...
+    coherence_headroom : float
+        ... or by this fraction of the way from it to 1 (a perfect plane wave), whichever
+        asks less: with few microphones (few pairs) noise alone is nearly coherent, and a
+        relative margin would ask for more than 1 (:func:`coherence_floor`).
     """
 
     frame: float = 1.0e-3
@@ -59,9 +65,25 @@ class ArrivalConfig:
     direction_window: float = 1.0e-3
     spectrum_window: float = 2.0e-3
     max_elevation: float = np.deg2rad(20.0)
+    coherence_margin: float = 1.2
+    coherence_headroom: float = 0.3
 
     def __post_init__(self):
         require_positive(self, "frame", "hop", "span", "lookback", "memory", "same_direction")
         require_positive(self, "same_time", "max_arrivals", "grid_step", "direction_window")
         require_positive(self, "spectrum_window", "max_elevation")
+        require_positive(self, "coherence_margin", "coherence_headroom")
         require_finite(self, "rise_db", "min_snr_db")
+
+
+def coherence_floor(noise_coherence: float, cfg: ArrivalConfig) -> float:
+    """The SRP-PHAT peak a candidate arrival must reach, given the noise's largest.
+
+    min(m c, c + h (1 - c)) for noise coherence c, margin m and headroom h: a
+    fifth above the noise for an 8-microphone ring (c about 0.35-0.55), where a
+    relative margin is what tells an arrival from noise; a third of the way to a
+    perfect plane wave for a 4-microphone square, whose 6 pairs leave noise
+    alone at c = 0.75-0.95 (there 1.2 c would exceed 1 and pass nothing).
+    """
+    c = float(noise_coherence)
+    return min(cfg.coherence_margin * c, c + cfg.coherence_headroom * (1.0 - c))
