@@ -144,3 +144,45 @@ def test_single_precision_map_is_the_srp(rng):
     fast = dirmap.srp_map_single(xw, steer[i[0] : i[-1] + 1])
     ref = np.array([beamform.srp_phat(w, f[sel], mics, 343.0, grid) for w in xw])
     np.testing.assert_allclose(fast, ref, rtol=0, atol=1e-6)
+
+
+@pytest.mark.parametrize(
+    ("pulse", "tol_ms"),
+    [
+        (("ricker", 1000.0), 0.02),
+        (("ricker", 1500.0), 0.02),
+        (("gabor", 1000.0), 0.08),
+        (("clicker", 0.0), 0.02),
+    ],
+)
+def test_envelope_times_a_diffracted_copy_like_the_pulse_itself(pulse, tol_ms):
+    # issue 12: on |y| the leading edge of a diffracted 1 kHz Ricker jumps to its grown
+    # pre-lobe, 0.4 ms early; on the Hilbert envelope the copy is timed like the pulse
+    from nlosloc.audio.onset import aic_onset, envelope_edge, leading_edge
+    from nlosloc.sim.propagation.btm import WedgeGeometry, btm_fine_response
+    from nlosloc.sim.signals import clicker_pulse, gabor_pulse, ricker_pulse
+
+    fs = 48000.0
+    kind, f0 = pulse
+    p = {"ricker": lambda: ricker_pulse(fs, f0), "gabor": lambda: gabor_pulse(fs, f0, 2.0)}.get(
+        kind, lambda: clicker_pulse(fs)
+    )()
+    x = np.concatenate([np.zeros(400), p, np.zeros(600)])
+    rng = np.random.default_rng(0)
+
+    def onsets(y):
+        y = y / np.abs(y).max() + 1e-3 * rng.standard_normal(len(y))
+        w = y[400 - 72 : 400 + 108]  # the window the front end times an arrival in
+        a = aic_onset(w)
+        return envelope_edge(w, a, 1e-3, 48) / fs * 1e3, leading_edge(w, a, 1e-3, 48) / fs * 1e3
+
+    env0, le0 = onsets(x)
+    shifts = []
+    for shadow in (5, 10, 30, 60, 100):
+        g = WedgeGeometry(2.0, np.deg2rad(30), 1.5, np.deg2rad(210 + shadow), 0.0, 2 * np.pi)
+        _, h = btm_fine_response(g, 343.0, 1 / fs, 0.02)
+        env, le = onsets(np.convolve(h, x)[: len(x)])
+        assert abs(env - env0) < tol_ms
+        shifts.append(le - le0)
+    if kind != "clicker":
+        assert max(abs(s) for s in shifts) > 0.25  # what the leading edge of |y| does

@@ -35,7 +35,7 @@ from nlosloc.audio.beamform import (
 )
 from nlosloc.audio.config import ArrivalConfig, coherence_floor
 from nlosloc.audio.dirmap import NoiseReference, direction_map, srp_map
-from nlosloc.audio.onset import aic_onset, leading_edge
+from nlosloc.audio.onset import aic_onset, envelope_edge, leading_edge
 from nlosloc.audio.steering import (
     all_bins_steering,
     beam,
@@ -301,10 +301,13 @@ def _measure(
         return None
     y = beam(seg[lo:hi], fs, mics, c, az)
     noise_sd = float(np.sqrt(noise))
-    onset = lo + leading_edge(y, aic_onset(y), noise_sd, int(round(cfg.frame * fs)))
-    # direction: SRP-PHAT over the window starting just before the onset
+    coarse = aic_onset(y)
+    onset = lo + envelope_edge(y, coarse, noise_sd, int(round(cfg.frame * fs)))
+    # direction: SRP-PHAT over the window starting just before the pulse's first strong rise
     dw = max(int(round(cfg.direction_window * fs)), 16)
-    s0 = max(int(np.floor(onset)) - 4, 0)
+    s0 = max(
+        int(np.floor(lo + leading_edge(y, coarse, noise_sd, int(round(cfg.frame * fs))))) - 4, 0
+    )
     win = seg[s0 : s0 + dw]
     if len(win) < 16:
         return None
@@ -350,7 +353,7 @@ def _measure(
         vertical = bool(abs(el) > cfg.max_elevation)
         # re-time it on the beam toward its full direction
         y = beam(seg[lo:hi], fs, mics, c, az1, el)
-        onset = lo + leading_edge(y, aic_onset(y), noise_sd, int(round(cfg.frame * fs)))
+        onset = lo + envelope_edge(y, aic_onset(y), noise_sd, int(round(cfg.frame * fs)))
     # level and spectrum from the beam toward the refined direction
     yb = beam(
         seg[s0 : min(s0 + max(dw, int(cfg.spectrum_window * fs)) + 32, n)],

@@ -87,3 +87,44 @@ def aic_onset(y: np.ndarray) -> float:
         off = 0.5 * (a - cc) / den if den > 0 else 0.0
         return float(k[i] + np.clip(off, -0.5, 0.5))
     return float(k[i])
+
+
+def envelope_edge(y: np.ndarray, coarse: float, noise_sd: float, span: int, frac: float = 0.5):
+    """Onset as the leading edge of the arrival's Hilbert envelope (:func:`leading_edge` on it).
+
+    Edge diffraction turns a pulse's phase by a near-constant angle (-45 degrees
+    deep in the shadow: Keller's coefficient goes as e^{-j pi / 4} / sqrt(k)) and
+    tilts its spectrum by f^{-1/2}. A constant phase rotation leaves the analytic
+    envelope |y + j H{y}| unchanged, where it reshapes the peaks of y itself: a
+    diffracted Ricker's pre-lobe grows to 0.5-0.7 of its main lobe, and the
+    leading edge of |y| jumps to it, 0.3-0.45 ms early at 1-1.5 kHz. On the
+    envelope a direct, a specular and a diffracted copy of one pulse are timed
+    alike (within 0.015 ms for a 1-1.5 kHz Ricker and the clicker, 0.07 ms for a
+    2-cycle 1 kHz Gabor, 5-100 degrees into the shadow: tests/test_audio_fast.py),
+    whatever the pulse's shape, so the delays between arrivals are unbiased.
+
+    Parameters
+    ----------
+    y : (n,) array
+        The beam toward the arrival.
+    coarse : float
+        Coarse onset (e.g. from :func:`aic_onset`), samples.
+    noise_sd : float
+        Noise standard deviation of ``y`` (that of its envelope is the same order).
+    span : int
+        Samples after the coarse onset searched for the envelope's first strong peak.
+    frac : float
+        Fraction of that peak that marks the onset.
+
+    Returns
+    -------
+    float
+        Onset, fractional samples; ``coarse`` when no clear peak is found.
+    """
+    from scipy.signal import hilbert
+
+    y = np.asarray(y, dtype=float)
+    n = len(y)
+    pad = np.zeros(n)  # zero padding keeps the transform's wrap-around off the window
+    env = np.abs(hilbert(np.concatenate([pad, y, pad])))[n : 2 * n]
+    return leading_edge(env, coarse, noise_sd, span, frac)
