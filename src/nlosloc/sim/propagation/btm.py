@@ -194,11 +194,7 @@ def btm_fine_response(
     values : (M,) array
         Bin integrals, 1/m.
     """
-    tau0 = t_offset + geom.onset_distance() / c
-    m0 = int(np.floor(tau0 / step + 0.5))
-    n_bins = max(int(np.ceil(duration / step)), 1)
-    upper = (m0 + 0.5 + np.arange(n_bins)) * step - tau0
-    s_edges = np.concatenate([[0.0], np.maximum(upper, 0.0)])
+    m0, s_edges = fine_grid_edges(t_offset + geom.onset_distance() / c, step, duration)
     return m0, btm_bin_integrals(geom, s_edges, c, n_gauss=n_gauss)
 
 
@@ -234,14 +230,63 @@ def btm_transfer_function(
         ``(F,)`` complex transfer function, 1/m, with the convention
         H(f) = integral of h(t) e^{-j 2 pi f t} dt; a direct path is e^{-jkR}/R.
     """
-    freqs = np.asarray(freqs, dtype=float)
+    s_edges = transfer_bin_edges(step, duration)
+    vals = btm_bin_integrals(geom, s_edges, c, n_gauss=6)
+    delay = 0.0 if relative_to_onset else geom.onset_distance() / c
+    return bins_to_transfer(s_edges, vals, freqs, delay)
+
+
+@lru_cache(maxsize=4)
+def _arange(n: int) -> np.ndarray:
+    """``np.arange(n)`` as floats (cached, read-only: every path of a render asks for it)."""
+    out = np.arange(n, dtype=float)
+    out.setflags(write=False)
+    return out
+
+
+def fine_grid_edges(tau0: float, step: float, duration: float):
+    """First fine-grid index and bin edges of a response starting at ``tau0``.
+
+    Grid point m stands for the bin ``[(m - 1/2) step, (m + 1/2) step)`` of
+    absolute time; the first bin starts at the onset.
+
+    Returns
+    -------
+    m0 : int
+        Fine-grid index of the bin holding the onset.
+    s_edges : (K + 1,) array
+        Bin edges as time since the onset, seconds (``K = ceil(duration / step)``).
+    """
+    m0 = int(np.floor(tau0 / step + 0.5))
+    n_bins = max(int(np.ceil(duration / step)), 1)
+    s_edges = np.empty(n_bins + 1)
+    s_edges[0] = 0.0
+    np.maximum((m0 + 0.5 + _arange(n_bins)) * step - tau0, 0.0, out=s_edges[1:])
+    return m0, s_edges
+
+
+def transfer_bin_edges(step: float, duration: float) -> np.ndarray:
+    """Bin edges (s after the onset) for a transfer function: the first bin split toward 0.
+
+    Near the onset a response may vary on fine scales (a 1/sqrt(s) wave, or half
+    of one near a zone boundary), so the first bin is split geometrically.
+    """
     n = max(int(np.ceil(duration / step)), 1)
     first = step * np.geomspace(1e-8, 1.0, 40)
-    s_edges = np.concatenate([[0.0], first, step * np.arange(2, n + 1)])
-    vals = btm_bin_integrals(geom, s_edges, c, n_gauss=6)
-    # bin centroid in time for a 1/sqrt(s) profile is close to the midpoint in u^2; use mid-u^2
-    u_mid = 0.5 * (np.sqrt(s_edges[:-1]) + np.sqrt(s_edges[1:]))
-    t = u_mid**2
-    if not relative_to_onset:
-        t = t + geom.onset_distance() / c
+    return np.concatenate([[0.0], first, step * np.arange(2, n + 1)])
+
+
+def bins_to_transfer(s_edges, vals, freqs, delay: float = 0.0) -> np.ndarray:
+    """H(f) = sum of bin integrals times e^{-j 2 pi f t}, t each bin's time plus ``delay``.
+
+    A bin's time is the midpoint in u = sqrt(s), squared: close to the centroid
+    of a 1/sqrt(s) profile.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(F,)`` complex, in the unit of ``vals``.
+    """
+    freqs = np.asarray(freqs, dtype=float)
+    t = (0.5 * (np.sqrt(s_edges[:-1]) + np.sqrt(s_edges[1:]))) ** 2 + delay
     return np.exp(-2j * np.pi * freqs[:, None] * t[None, :]) @ vals

@@ -95,7 +95,12 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.polynomial import legendre as npleg
 
-from nlosloc.sim.propagation.btm import WedgeGeometryError
+from nlosloc.sim.propagation.btm import (
+    WedgeGeometryError,
+    bins_to_transfer,
+    fine_grid_edges,
+    transfer_bin_edges,
+)
 
 
 @dataclass(frozen=True)
@@ -1011,23 +1016,9 @@ def _fast_batch(geoms, s_edges_list, c: float, resolution: float, prm: _FastRule
     return out
 
 
-@lru_cache(maxsize=4)
-def _arange(n: int) -> np.ndarray:
-    """``np.arange(n)`` as floats (cached, read-only)."""
-    out = np.arange(n, dtype=float)
-    out.setflags(write=False)
-    return out
-
-
 def _fine_edges(geom: EdgePairGeometry, c: float, step: float, duration: float, t_offset: float):
     """First fine-grid index and bin edges (seconds after the onset) of a geometry."""
-    tau0 = t_offset + geom.onset_distance() / c
-    m0 = int(np.floor(tau0 / step + 0.5))
-    n_bins = max(int(np.ceil(duration / step)), 1)
-    s_edges = np.empty(n_bins + 1)
-    s_edges[0] = 0.0
-    np.maximum((m0 + 0.5 + _arange(n_bins)) * step - tau0, 0.0, out=s_edges[1:])
-    return m0, s_edges
+    return fine_grid_edges(t_offset + geom.onset_distance() / c, step, duration)
 
 
 def btm2_fine_response(
@@ -1133,14 +1124,7 @@ def btm2_transfer_function(
     numpy.ndarray
         ``(F,)`` complex, 1/m, H(f) = int h2(t) e^{-j 2 pi f t} dt.
     """
-    freqs = np.asarray(freqs, dtype=float)
-    n = max(int(np.ceil(duration / step)), 1)
-    # the first bin split geometrically toward the onset, where h2 may vary on fine
-    # scales (near a zone boundary it approaches half a first-order 1/sqrt(s) wave)
-    first = step * np.geomspace(1e-8, 1.0, 40)
-    s_edges = np.concatenate([[0.0], first, step * np.arange(2, n + 1)])
+    s_edges = transfer_bin_edges(step, duration)
     vals = btm2_bin_integrals(geom, s_edges, c)
-    t = (0.5 * (np.sqrt(s_edges[:-1]) + np.sqrt(s_edges[1:]))) ** 2
-    if not relative_to_onset:
-        t = t + geom.onset_distance() / c
-    return np.exp(-2j * np.pi * freqs[:, None] * t[None, :]) @ vals
+    delay = 0.0 if relative_to_onset else geom.onset_distance() / c
+    return bins_to_transfer(s_edges, vals, freqs, delay)
