@@ -448,3 +448,19 @@ def test_bench_cli_runs_the_suite_on_a_folder_and_skips_without_one(fake, tmp_pa
         assert main([*args, *data]) == 0
         assert "fullwave: skipped" in capsys.readouterr().out
         assert json.loads(out.read_text())["suites"]["results"] == []
+
+
+def test_bench_cli_bad_data_folders_are_one_line_errors(tmp_path, capsys):
+    from nlosloc.cli import main
+
+    (tmp_path / "empty").mkdir()
+    (tmp_path / "broken" / "s1").mkdir(parents=True)
+    (tmp_path / "broken" / "s1" / "session.toml").write_text("x\n")
+    args = ["bench", "--only", "suites", "--suites", "fullwave", "--data"]
+    assert main([*args, str(tmp_path / "empty")]) == 2
+    assert main([*args, str(tmp_path / "broken")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2
+    assert str(tmp_path / "empty") in err[0]
+    assert err[1].startswith("nlosloc: error: bench case fullwave:")
+    assert "s1/session.toml: malformed TOML" in err[1]

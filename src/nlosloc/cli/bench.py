@@ -64,7 +64,8 @@ def cmd_bench(args) -> int:
                     )
                 except JobError as e:
                     if isinstance(e.__cause__, NlosError):
-                        raise NlosError(f"bench case {e.item!r}: {e.__cause__}") from e
+                        label = getattr(e.item, "name", repr(e.item))
+                        raise NlosError(f"bench case {label}: {e.__cause__}") from e
                     raise
             elif part == "speed":
                 r = benchrun.bench_speed(progress=tick)
