@@ -264,7 +264,84 @@ def extract_arrivals(
         if len(arrivals) >= cfg.max_arrivals:
             break
     arrivals.sort(key=lambda x: x.onset)
+    if cfg.multipath.enabled and any(not x.vertical for x in arrivals):
+        with stage(timer, "joint fit"):
+            arrivals = joint_arrivals(seg, fs, mics, c, band, noise_power, arrivals, cfg, coh_floor, t0 + a / fs)
     return arrivals, (times + t0 + a / fs, grid, srp, power)
+
+
+def joint_arrivals(seg, fs, mics, c, band, noise_power, arrivals, cfg, min_coherence, t0):
+    """The arrivals re-measured, and completed, by the joint fit of the event's early part.
+
+    The detector's arrivals (``onset`` in session time, ``t0`` that of
+    ``seg[0]``) seed :func:`~nlosloc.audio.multipath.fit_multipath`; the
+    strongest gives the first wavelet. Each fitted path becomes an arrival
+    timed by the fit, whose level, spectrum and coherence are measured on the
+    beam toward it with every other path taken out. The detector's arrivals
+    stand when the event is not impulsive enough to be fitted.
+    """
+    from nlosloc.audio.multipath import fit_multipath
+
+    planar = [x for x in arrivals if not x.vertical]
+    vert = has_vertical_aperture(mics)
+    init = [(x.onset - t0, x.azimuth, x.elevation or 0.0) for x in arrivals]
+    ref = int(np.argmax([x.peak if not x.vertical else 0.0 for x in arrivals]))
+    t_first = planar[0].onset - t0
+    fit = fit_multipath(
+        seg, fs, mics, c, band, noise_power, init, t_first, cfg.multipath, ref, min_coherence
+    )
+    if fit is None or not fit.paths:
+        return arrivals
+    out = [_path_arrival(fit, k, seg.shape[0], noise_power, cfg, vert) for k in range(len(fit.paths))]
+    out = [dataclasses.replace(x, onset=x.onset + t0) for x in out if x is not None]
+    # later arrivals beyond the fitted span stay as the detector found them
+    t_end = t_first + t0 + cfg.multipath.span
+    out += [x for x in arrivals if x.onset > t_end]
+    out.sort(key=lambda x: x.onset)
+    return out[: cfg.max_arrivals]
+
+
+def _path_arrival(fit, k: int, n: int, noise_power: float, cfg: ArrivalConfig, vertical: bool):
+    """Arrival of fitted path ``k``: its time and direction, level and spectrum of its own beam."""
+    from nlosloc.audio.multipath import own_signals
+
+    p = fit.paths[k]
+    fs = fit.fs
+    x = own_signals(fit, k)[:n]  # (n, M): the data less every other path
+    y = beam(x, fs, fit.mics, fit.c, p.azimuth, p.elevation)
+    i = int(np.floor(p.time * fs))
+    noise_sd = float(np.sqrt(noise_power))
+    lo = max(i - int(round(0.5e-3 * fs)), 0)
+    s0 = max(int(np.floor(lo + leading_edge(y[lo:], 0.0, noise_sd, int(round(cfg.frame * fs))))) - 4, 0)
+    dw = max(int(round(cfg.direction_window * fs)), 16)
+    win = x[s0 : s0 + dw]
+    if len(win) < 16:
+        return None
+    Xw, f = whitened_spectra(win.T, fs, (fit.freqs[0], fit.freqs[-1]))
+    coh = float(srp_phat(Xw, f, fit.mics, fit.c, np.array([p.azimuth]), p.elevation)[0])
+    yb = y[s0 : s0 + max(dw, int(cfg.spectrum_window * fs)) + 32]
+    peak = float(np.max(np.abs(yb[:dw])))
+    snr = 10 * np.log10(max(float(band_spectra(win.T, fs, (fit.freqs[0], fit.freqs[-1]))[2]), 1e-300) / max(noise_power, 1e-300))
+    sw = min(int(round(cfg.spectrum_window * fs)), len(yb))
+    taper = np.ones(sw)
+    q = max(sw // 4, 1)
+    taper[-q:] = np.hanning(2 * q)[q:]
+    nfft = 1024
+    spec = np.abs(np.fft.rfft(yb[:sw] * taper, nfft))
+    freqs = np.fft.rfftfreq(nfft, 1 / fs)
+    band = (fit.freqs[0], fit.freqs[-1])
+    sel = (freqs >= band[0]) & (freqs <= band[1])
+    return Arrival(
+        onset=float(p.time),
+        azimuth=float(np.angle(np.exp(1j * p.azimuth))),
+        elevation=float(p.elevation) if vertical else None,
+        coherence=coh,
+        peak=peak,
+        snr_db=float(snr),
+        freqs=freqs[sel],
+        spectrum_db=20 * np.log10(np.maximum(spec[sel], 1e-30)),
+        vertical=bool(vertical and abs(p.elevation) > cfg.max_elevation),
+    )
 
 
 def _measure(

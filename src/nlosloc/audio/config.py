@@ -2,11 +2,65 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from nlosloc.configfile import require_finite, require_positive
+
+
+@dataclass(frozen=True)
+class MultipathConfig:
+    """Settings of the joint multi-path fit (times in s, angles in rad).
+
+    Attributes
+    ----------
+    enabled : bool
+        Fit the event's early part jointly (else the detector's arrivals stand).
+    span : float
+        Time after the first arrival that is fitted.
+    max_paths : int
+        Most paths in the model.
+    sweeps : int
+        SAGE sweeps over the paths after each path is added.
+    search_step : float
+        Direction grid of the search for a new path.
+    refine_width : float
+        Half-width of a path's direction re-estimate (around its current one).
+    refine_delay : float
+        Half-width of a path's delay re-estimate.
+    bic_params : int
+        Real parameters per path in the information criterion (3).
+    overlap_direction : float
+        A new path within this of a fitted one's direction, and within the
+        wavelet's length of its time, overlaps it ...
+    overlap_db : float
+        ... and must then be at least this strong relative to it (dB): weaker,
+        it is what an imperfect template leaves of the fitted path, not a path.
+    alternations : int
+        Rounds of paths-then-wavelet re-estimation.
+    max_wavelet : float
+        An event whose reference beam does not decay within this is not impulsive
+        (a voice, a tone) and is not fitted.
+    """
+
+    enabled: bool = True
+    span: float = 0.012
+    max_paths: int = 8
+    sweeps: int = 2
+    search_step: float = np.deg2rad(2.0)
+    refine_width: float = np.deg2rad(4.0)
+    refine_delay: float = 0.4e-3
+    bic_params: int = 4
+    overlap_direction: float = np.deg2rad(10.0)
+    overlap_db: float = -12.0
+    alternations: int = 3
+    max_wavelet: float = 0.008
+
+    def __post_init__(self):
+        require_positive(self, "span", "max_paths", "sweeps", "search_step")
+        require_positive(self, "refine_width", "refine_delay", "bic_params", "overlap_direction")
+        require_positive(self, "alternations", "max_wavelet")
 
 
 @dataclass(frozen=True)
@@ -49,6 +103,8 @@ class ArrivalConfig:
         ... or by this fraction of the way from it to 1 (a perfect plane wave), whichever
         asks less: with few microphones (few pairs) noise alone is nearly coherent, and a
         relative margin would ask for more than 1 (:func:`coherence_floor`).
+    multipath : MultipathConfig
+        The joint fit of the event's early part that refines and completes the arrivals.
     """
 
     frame: float = 1.0e-3
@@ -67,6 +123,7 @@ class ArrivalConfig:
     max_elevation: float = np.deg2rad(20.0)
     coherence_margin: float = 1.2
     coherence_headroom: float = 0.3
+    multipath: MultipathConfig = field(default_factory=MultipathConfig)
 
     def __post_init__(self):
         require_positive(self, "frame", "hop", "span", "lookback", "memory", "same_direction")

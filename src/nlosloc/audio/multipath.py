@@ -1,0 +1,621 @@
+"""The early part of an event as a sum of delayed, steered, scaled copies of one wavelet.
+
+Model of the band-limited spectra of the M channels (far field, plane waves):
+
+    X_m(f) = sum_k g_k W(f) exp(-j 2 pi f (t_k - a_m(u_k))) + N_m(f)          (1)
+
+with W the source wavelet (estimated from the event itself: the beam toward its
+strongest arrival, windowed), t_k the arrival time of path k at the array
+centre, a_m(u) = r_m . u / c how early microphone m hears a wave from u
+(:func:`~nlosloc.audio.beamform.plane_wave_advance`), and g_k a complex gain: its
+modulus is the path's amplitude relative to the wavelet, its phase the
+near-constant phase turn of an edge diffraction (-45 degrees deep in the
+shadow), so one template fits direct, reflected and diffracted copies alike.
+
+The paths are fitted by space-alternating generalised EM (SAGE; Fessler & Hero
+1994, Fleury et al. 1999): each in turn is re-estimated on the data less the
+others' fitted copies, by the maximum over delay and direction of the beam's
+matched filter
+
+    c_k(t, u) = sum_f conj(W(f)) B_k(f, u) exp(j 2 pi f t) / sum_f |W(f)|^2,   (2)
+
+B_k the residual's beam toward u; then all gains are solved jointly by least
+squares, which splits the energy of paths that overlap in time and direction.
+New paths are added from the residual's largest matched-filter peak while the
+Bayesian information criterion improves (Schwarz 1978; 4 real parameters per
+path):
+
+    (E_K - E_{K+1}) / sigma^2 > 4 ln(N_obs)                                    (3)
+
+with E the residual energy summed over channels, sigma^2 the in-band noise
+variance per sample and N_obs the real degrees of freedom of the band.
+
+The delay of the fitted copy times each arrival by one feature: the wavelet's
+time origin is its own envelope edge (:func:`~nlosloc.audio.onset.envelope_edge`),
+so every path, measured on the same template, is timed by the same rule.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from nlosloc.audio.beamform import plane_wave_advance
+from nlosloc.audio.onset import envelope_edge
+from nlosloc.audio.config import MultipathConfig
+
+
+@dataclass(frozen=True)
+class FittedPath:
+    """One path of the fit.
+
+    Attributes
+    ----------
+    time : float
+        Arrival time at the array centre, s from the segment's first sample.
+    azimuth, elevation : float
+        rad, robot frame.
+    gain : complex
+        Complex amplitude relative to the wavelet.
+    """
+
+    time: float
+    azimuth: float
+    elevation: float
+    gain: complex
+
+
+@dataclass
+class MultipathFit:
+    """The fitted model of an event's early part.
+
+    Attributes
+    ----------
+    paths : list of FittedPath
+        In time order.
+    wavelet : (F,) complex
+        W(f) at ``freqs``, time origin at its envelope edge.
+    freqs : (F,) array
+        Hz (the band's bins of an ``nfft``-point FFT).
+    bins : (F,) int array
+        Their indices among the FFT's.
+    nfft : int
+    residual : (F, M) complex
+        Spectra of the data less every path's copy.
+    noise_var : float
+        In-band noise variance per sample and channel.
+    mics : (M, 3) array
+        m.
+    c, fs : float
+        m/s, Hz.
+    data : (F, M) complex
+        Spectra of the data.
+    w_energy : float
+        sum_f |W(f)|^2.
+    duration : float
+        The wavelet's length, s.
+    n_samples : int
+        Length of the segment fitted.
+    min_coherence : float
+        SRP-PHAT a new path must reach (see :func:`_grow`).
+    """
+
+    paths: list[FittedPath]
+    wavelet: np.ndarray
+    freqs: np.ndarray
+    bins: np.ndarray
+    nfft: int
+    residual: np.ndarray
+    noise_var: float
+    mics: np.ndarray
+    c: float
+    fs: float
+    data: np.ndarray
+    w_energy: float
+    duration: float
+    n_samples: int
+    min_coherence: float = 0.0
+    cache: dict = field(default_factory=dict, repr=False)
+
+    def copy_spectra(self, k: int) -> np.ndarray:
+        """Spectra ``(F, M)`` of path ``k``'s fitted copy at every channel (eq. 1)."""
+        p = self.paths[k]
+        return p.gain * _atoms(self, [p])[0]
+
+    def coherence(self, spectra: np.ndarray, t: float, az: float, el: float) -> float:
+        """SRP-PHAT (0..1) toward a direction of ``spectra`` ``(F, M)`` over the wavelet's window at ``t``."""
+        from nlosloc.audio.beamform import srp_phat, whitened_spectra
+
+        x = np.fft.irfft(_full(spectra, self.bins, self.nfft), self.nfft, axis=0)
+        i0 = max(int(round((t - 0.25 * self.duration) * self.fs)), 0)
+        i1 = min(i0 + max(int(round(self.duration * self.fs)), 16), self.nfft)
+        band = (float(self.freqs[0]), float(self.freqs[-1]))
+        Xw, f = whitened_spectra(x[i0:i1].T, self.fs, band)
+        return float(srp_phat(Xw, f, self.mics, self.c, np.array([az]), el)[0])
+
+    def beam_of(self, k: int) -> np.ndarray:
+        """Time signal ``(nfft,)`` of path ``k`` alone: the residual plus its copy, beamed to it.
+
+        What the delay-and-sum beam toward path ``k`` would be with every other
+        fitted path taken out.
+        """
+        p = self.paths[k]
+        own = self.residual + self.copy_spectra(k)
+        b = (own * _steer(self, p.azimuth, p.elevation).conj()).mean(axis=1)
+        return _irfft_band(b, self.bins, self.nfft)
+
+
+def own_signals(fit: MultipathFit, k: int) -> np.ndarray:
+    """Channels ``(nfft, M)`` with every fitted path but ``k`` taken out (band-limited)."""
+    return np.fft.irfft(_full(fit.residual + fit.copy_spectra(k), fit.bins, fit.nfft), fit.nfft, axis=0)
+
+
+def _full(spec, bins, nfft) -> np.ndarray:
+    """One-sided spectra on all ``nfft // 2 + 1`` bins from those on the band's (axis 0)."""
+    full = np.zeros((nfft // 2 + 1, *np.shape(spec)[1:]), dtype=complex)
+    full[bins] = spec
+    return full
+
+
+def _irfft_band(spec, bins, nfft):
+    """Real time signal ``(nfft,)`` from spectra on the band's bins."""
+    full = np.zeros(nfft // 2 + 1, dtype=complex)
+    full[bins] = spec
+    return np.fft.irfft(full, nfft)
+
+
+def _steer(fit, az, el) -> np.ndarray:
+    """exp(j 2 pi f a_m(u)) of one direction, ``(F, M)`` (channel m hears the wave early)."""
+    a = plane_wave_advance(fit.mics, fit.c, az, el)[0]
+    return np.exp(2j * np.pi * fit.freqs[:, None] * a[None, :])
+
+
+def _atoms(fit, paths, wavelet: bool = True) -> list[np.ndarray]:
+    """Unit-gain copies ``(F, M)`` of paths (eq. 1 with g = 1; without W unless ``wavelet``)."""
+    f = fit.freqs
+    w = fit.wavelet if wavelet else 1.0
+    return [
+        (w * np.exp(-2j * np.pi * f * p.time))[:, None] * _steer(fit, p.azimuth, p.elevation)
+        for p in paths
+    ]
+
+
+def _solve_gains(fit, paths) -> tuple[list[FittedPath], np.ndarray]:
+    """Least-squares complex gains of all paths jointly, and the residual spectra."""
+    if not paths:
+        return [], fit.residual
+    A = np.stack([a.ravel() for a in _atoms(fit, paths)], axis=1)  # (F M, K)
+    x = fit.data.ravel()
+    gram = A.conj().T @ A
+    rhs = A.conj().T @ x
+    reg = 1e-9 * np.trace(gram).real / len(paths)
+    g = np.linalg.solve(gram + reg * np.eye(len(paths)), rhs)
+    res = (x - A @ g).reshape(fit.data.shape)
+    out = [FittedPath(p.time, p.azimuth, p.elevation, complex(gk)) for p, gk in zip(paths, g, strict=True)]
+    return out, res
+
+
+def _correlations(fit, R, dirs, t_lo, t_hi, steer=None):
+    """The matched filter (eq. 2) of the residual's beams toward ``dirs`` over delays.
+
+    Parameters
+    ----------
+    R : (F, M) complex
+        Residual spectra.
+    dirs : (D, 2) array
+        Azimuth, elevation, rad.
+    t_lo, t_hi : float
+        Delays searched, s from the segment start.
+    steer : (D, F, M) complex, optional
+        :func:`_steering` of ``dirs``, when already at hand.
+
+    Returns
+    -------
+    cc : (D, T) complex
+        c(t, u) at ``t = (i0 + j) / fs``.
+    i0 : int
+    """
+    fs = fit.fs
+    i0 = max(int(np.floor(t_lo * fs)), 0)
+    i1 = min(int(np.ceil(t_hi * fs)) + 1, fit.nfft)
+    if i1 <= i0:
+        return np.zeros((len(dirs), 0), complex), i0
+    steer = _steering(fit, dirs) if steer is None else steer
+    b = np.conj(fit.wavelet)[None, :] * np.einsum("dfm,fm->df", steer, R) / fit.mics.shape[0]
+    if (i1 - i0) * 8 < fit.nfft:
+        # a few delays: the sum over the band's bins directly
+        key = ("delays", i1 - i0)
+        if key not in fit.cache:
+            fit.cache[key] = np.exp(2j * np.pi * fit.freqs[:, None] * np.arange(i1 - i0) / fs)
+        cc = (b * np.exp(2j * np.pi * fit.freqs * i0 / fs)) @ fit.cache[key]
+    else:
+        full = np.zeros((len(dirs), fit.nfft), dtype=complex)
+        full[:, fit.bins] = b
+        cc = np.fft.ifft(full, axis=1)[:, i0:i1] * fit.nfft
+    return cc / fit.w_energy, i0
+
+
+def _steering(fit, dirs) -> np.ndarray:
+    """exp(-j 2 pi f a_m(u)) of directions ``(D, 2)``, ``(D, F, M)``: the beam's phases."""
+    adv = plane_wave_advance(fit.mics, fit.c, dirs[:, 0], dirs[:, 1])  # (D, M)
+    return np.exp(-2j * np.pi * adv[:, None, :] * fit.freqs[None, :, None])
+
+
+def _peak(fit, cc, i0, dirs, mask=None):
+    """The best (score, t, azimuth, elevation, gain) of correlations, sub-sample and sub-step.
+
+    The score is the energy the copy would explain, |c|^2 sum|W|^2 M, in the
+    spectral units of the residual. Delay and azimuth are refined by parabolas
+    through the neighbours of the peak of |c|.
+    """
+    if cc.shape[1] == 0:
+        return -np.inf, 0.0, 0.0, 0.0, 0j
+    mag = np.abs(cc)
+    d, i = np.unravel_index(int(np.argmax(mag if mask is None else mag * mask)), mag.shape)
+    off = 0.0
+    if 0 < i < mag.shape[1] - 1:
+        off = _vertex(*mag[d, i - 1 : i + 2])
+    az = float(dirs[d, 0])
+    if 0 < d < len(dirs) - 1 and dirs[d - 1, 1] == dirs[d, 1] == dirs[d + 1, 1]:
+        step = float(dirs[d + 1, 0] - dirs[d, 0])
+        if abs(step - (dirs[d, 0] - dirs[d - 1, 0])) < 1e-9:
+            az += step * _vertex(*mag[d - 1 : d + 2, i])
+    g = complex(cc[d, i])
+    score = abs(g) ** 2 * fit.w_energy * fit.mics.shape[0]
+    return float(score), (i0 + i + off) / fit.fs, az, float(dirs[d, 1]), g
+
+
+def _vertex(a: float, m: float, z: float) -> float:
+    """Offset (-0.5..0.5) of the vertex of the parabola through three equally spaced values."""
+    den = a - 2 * m + z
+    return float(np.clip(0.5 * (a - z) / den, -0.5, 0.5)) if den < 0 else 0.0
+
+
+def _best(fit, R, dirs, t_lo, t_hi, paths=(), cfg=None, steer=None):
+    """The best path in ``dirs`` and ``[t_lo, t_hi]``, its gain re-read at the refined direction.
+
+    With ``paths`` (and ``cfg``), cells that overlap a fitted path and are
+    weaker than ``cfg.overlap_db`` relative to it are not candidates.
+    """
+    cc, i0 = _correlations(fit, R, dirs, t_lo, t_hi, steer)
+    mask = _overlap_mask(fit, cc, i0, dirs, paths, cfg) if paths else None
+    s, t, az, el, g = _peak(fit, cc, i0, dirs, mask)
+    if mask is not None and not mask.any():
+        return -np.inf, t, az, el, g
+    if not np.isfinite(s):
+        return s, t, az, el, g
+    one = np.array([[az, el]])
+    cc, i0 = _correlations(fit, R, one, t - 1.0 / fit.fs, t + 1.0 / fit.fs)
+    s1, t1, _, _, g1 = _peak(fit, cc, i0, one)
+    return (s1, t1, az, el, g1) if s1 >= s else (s, t, az, el, g)
+
+
+def _overlap_mask(fit, cc, i0, dirs, paths, cfg) -> np.ndarray:
+    """Cells ``(D, T)`` of ``cc`` that may hold a new path (see :class:`MultipathConfig`)."""
+    t = (i0 + np.arange(cc.shape[1])) / fit.fs
+    mag = np.abs(cc)
+    ok = np.ones(cc.shape, dtype=bool)
+    rel = 10 ** (cfg.overlap_db / 20)
+    cell = _cell(fit)
+    for p in paths:
+        near_t = np.abs(t - p.time) < fit.duration
+        dd = np.abs(np.angle(np.exp(1j * (dirs[:, 0] - p.azimuth))))
+        near_d = (dd < cfg.overlap_direction) & (np.abs(dirs[:, 1] - p.elevation) < cfg.overlap_direction)
+        zone = near_d[:, None] & near_t[None, :]
+        same = near_d[:, None] & (np.abs(t - p.time) < cell)[None, :]
+        ok &= ~(zone & (mag < rel * abs(p.gain))) & ~same
+    return ok
+
+
+def _cell(fit) -> float:
+    """Half the inverse bandwidth, s: two copies closer than this are one path."""
+    return 0.5 / max(float(fit.freqs[-1] - fit.freqs[0]), 1.0)
+
+
+def _local_dirs(az, el, width, step):
+    """A line of directions ``az +- width`` at one elevation, ``(D, 2)``."""
+    azs = az + np.arange(-width, width + 1e-12, step)
+    return np.column_stack([azs, np.full(azs.shape, el)])
+
+
+def band_spectra_of(seg: np.ndarray, fs: float, band, nfft: int):
+    """rFFT spectra ``(F, M)`` of an ``(n, M)`` segment at the bins within ``band``, and the bins."""
+    f = np.fft.rfftfreq(nfft, 1 / fs)
+    bins = np.flatnonzero((f >= band[0]) & (f <= band[1]))
+    X = np.fft.rfft(np.asarray(seg, dtype=float), nfft, axis=0)[bins]
+    return X, f[bins], bins
+
+
+def analytic_envelope(y: np.ndarray) -> np.ndarray:
+    """|y + j H{y}|, zero-padded so that the transform's wrap-around stays off ``y``."""
+    from scipy.signal import hilbert
+
+    n = len(y)
+    return np.abs(hilbert(np.concatenate([np.zeros(n), y, np.zeros(n)])))[n : 2 * n]
+
+
+def wavelet_window(y, fs: float, noise_sd: float, onset: float, max_len: float, lobe: bool):
+    """Samples ``(i0, i1)`` of the beam ``y`` that hold the wavelet of the arrival at ``onset``.
+
+    Around the envelope's first strong peak after the onset (the first local
+    maximum reaching half the largest within ``max_len`` s), out to where the
+    envelope falls to a twentieth of that peak (or to the noise) on either
+    side; with ``lobe``, also where it turns up again from below half of it
+    (another arrival). None when it does not fall within ``max_len`` s after
+    the peak: not an impulsive sound.
+    """
+    y = np.asarray(y, dtype=float)
+    n = len(y)
+    a = int(max(np.floor(onset) - round(0.5e-3 * fs), 0))
+    b = int(min(a + round(max_len * fs), n))
+    env = analytic_envelope(y)
+    e = env[a:b]
+    if len(e) < 8:
+        return None
+    pk = np.flatnonzero((e[1:-1] >= e[:-2]) & (e[1:-1] >= e[2:]) & (e[1:-1] >= 0.5 * e.max())) + 1
+    ip = a + (int(pk[0]) if len(pk) else int(np.argmax(e)))
+    low = max(0.05 * env[ip], 3 * noise_sd)
+    i0 = ip
+    lo_lim = max(ip - int(round(max_len * fs)), 0)
+    while i0 > lo_lim and env[i0] >= low and not (lobe and _turns(env, i0, -1, ip)):
+        i0 -= 1
+    hi_lim = min(ip + int(round(max_len * fs)), n - 1)
+    i1 = ip
+    while i1 < hi_lim and env[i1] >= low and not (lobe and _turns(env, i1, 1, ip)):
+        i1 += 1
+    if env[i1] >= low and not lobe:
+        return None
+    return i0, i1 + 1
+
+
+def _turns(env, j: int, step: int, ip: int) -> bool:
+    """Whether the envelope at ``j``, below half its peak at ``ip``, rises again going on."""
+    return bool(env[j] < 0.5 * env[ip] and env[j + step] > env[j])
+
+
+def _tapered(y, i0: int, i1: int, fs: float) -> np.ndarray:
+    """``y[i0:i1]`` with raised-cosine ends of a quarter millisecond."""
+    w = np.array(y[i0:i1], dtype=float)
+    q = min(max(int(round(0.25e-3 * fs)), 2), len(w) // 4)
+    if q > 0:
+        ramp = 0.5 - 0.5 * np.cos(np.pi * np.arange(q) / q)
+        w[:q] *= ramp
+        w[-q:] *= ramp[::-1]
+    return w
+
+
+def _origin(w: np.ndarray, noise_sd: float) -> float:
+    """The wavelet's time origin: its envelope edge (:func:`~nlosloc.audio.onset.envelope_edge`), samples."""
+    if len(w) < 8:
+        return float("nan")
+    # (the window starts before the arrival: the search for the first strong lobe starts there)
+    return float(envelope_edge(w, 0.0, noise_sd, len(w)))
+
+
+def fit_multipath(
+    seg: np.ndarray,
+    fs: float,
+    mics,
+    c: float,
+    band,
+    noise_var: float,
+    init,
+    t_first: float,
+    cfg: MultipathConfig | None = None,
+    reference: int = 0,
+    min_coherence: float = 0.0,
+) -> MultipathFit | None:
+    """Fit the paths of an event's early part (eqs. 1-3).
+
+    The wavelet starts as the first envelope lobe of the beam toward the
+    reference arrival (:func:`estimate_wavelet`); it is then re-estimated
+    from all the paths together (:func:`_update_wavelet`), alternately with
+    the paths, so that two copies that overlap in the reference's window do
+    not both end up in the template.
+
+    Parameters
+    ----------
+    seg : (n, M) array
+        The event's audio; times are from its first sample.
+    fs : float
+        Hz.
+    mics : (M, 3) array
+        Robot frame, m.
+    c : float
+        m/s.
+    band : (f_lo, f_hi)
+        Hz.
+    noise_var : float
+        In-band noise variance per sample and channel.
+    init : list of (time, azimuth, elevation)
+        Arrivals already found (s from the segment start, rad).
+    t_first : float
+        The first arrival's time, s; paths are sought up to ``t_first + cfg.span``.
+    cfg : MultipathConfig, optional
+    reference : int
+        Index in ``init`` of the arrival whose beam gives the first wavelet (a
+        clean, strong one: the direct sound, or the strongest reflection).
+    min_coherence : float
+        SRP-PHAT a new path must reach (e.g. :func:`~nlosloc.audio.config.coherence_floor`).
+
+    Returns
+    -------
+    MultipathFit, or None when the reference's beam holds no impulsive wavelet
+    (its envelope does not decay within ``cfg.max_wavelet`` s: a voice, a tone).
+    """
+    from nlosloc.audio.steering import beam
+
+    cfg = cfg or MultipathConfig()
+    mics = np.asarray(mics, dtype=float)
+    n = seg.shape[0]
+    nfft = int(2 ** np.ceil(np.log2(2 * n)))
+    X, f, bins = band_spectra_of(seg, fs, band, nfft)
+    noise_sd = float(np.sqrt(max(noise_var, 1e-300) / mics.shape[0]))
+    t_ref, az_ref, el_ref = init[reference]
+    y = beam(seg, fs, mics, c, az_ref, el_ref)
+    support = wavelet_window(y, fs, noise_sd, t_ref * fs, cfg.max_wavelet, lobe=False)
+    if support is None:
+        return None
+    lobe = wavelet_window(y, fs, noise_sd, t_ref * fs, cfg.max_wavelet, lobe=True)
+    w = _tapered(y, *lobe, fs)
+    fit = _fit(X, f, bins, nfft, noise_var, mics, c, fs, w, _origin(w, noise_sd), n)
+    fit.duration = (support[1] - support[0]) / fs
+    fit.min_coherence = float(min_coherence)
+    paths = [FittedPath(t, az, el, 0j) for t, az, el in init]
+    t_lo, t_hi = max(t_first - 1e-3, 0.0), min(t_first + cfg.span, n / fs)
+    penalty = _penalty(fit, cfg)
+    paths, fit.residual = _solve_gains(fit, paths)
+    paths = _grow(fit, _sweep(fit, paths, cfg, cfg.sweeps), cfg, t_lo, t_hi, penalty)
+    # the wavelet from all the paths, the paths with it, in turn; then what they leave
+    for _ in range(cfg.alternations):
+        paths = _update_wavelet(fit, paths, fit.duration, noise_sd)
+        paths = _prune(fit, _sweep(fit, paths, cfg, 1), penalty)
+    paths = _grow(fit, paths, cfg, t_lo, t_hi, penalty)
+    paths = _drop_residues(fit, _prune(fit, paths, penalty), cfg)
+    fit.paths = sorted(paths, key=lambda p: p.time)
+    return fit
+
+
+def _penalty(fit, cfg) -> float:
+    """Energy a path must explain (eq. 3), in the spectral units of the residual."""
+    n_obs = 2 * len(fit.freqs) * fit.mics.shape[0]
+    # the noise's spectral energy per bin and channel: n sigma_w^2, with sigma_w^2 the
+    # in-band variance spread over the whole band
+    bin_noise = fit.n_samples * fit.noise_var * (fit.nfft / 2) / max(len(fit.freqs), 1)
+    return cfg.bic_params * np.log(n_obs) * bin_noise / 2.0
+
+
+def _grow(fit, paths, cfg, t_lo, t_hi, penalty) -> list[FittedPath]:
+    """Add paths from the residual, largest first, while eq. 3 allows.
+
+    A candidate must also be a plane wave: the SRP-PHAT of the residual over
+    its window, toward it, must reach ``fit.min_coherence`` (what noise alone
+    does not reach), or the growth stops.
+    """
+    vertical = bool(np.ptp(fit.mics[:, 2]) > 0.01)
+    els = np.deg2rad([-60.0, -30.0, 0.0, 30.0, 60.0]) if vertical else np.zeros(1)
+    grid = np.arange(0.0, 2 * np.pi, cfg.search_step)
+    dirs = np.array([(az, el) for el in els for az in grid])
+    if "search" not in fit.cache:
+        fit.cache["search"] = _steering(fit, dirs)
+    while len(paths) < cfg.max_paths:
+        s, t, az, el, g = _best(fit, fit.residual, dirs, t_lo, t_hi, paths, cfg, fit.cache["search"])
+        if not s > penalty:
+            break
+        fine = _local_dirs(az, el, cfg.search_step, cfg.search_step / 8)
+        s, t, az, el, g = _best(fit, fit.residual, fine, t - 0.25e-3, t + 0.25e-3)
+        if fit.coherence(fit.residual, t, az, el) < fit.min_coherence:
+            break
+        e0 = _energy(fit.residual)
+        trial, res = _solve_gains(fit, [*paths, FittedPath(t, az, el, g)])
+        if not e0 - _energy(res) > penalty:
+            break
+        fit.residual = res
+        paths = _sweep(fit, trial, cfg, 1)
+    return paths
+
+
+def _drop_residues(fit, paths, cfg) -> list[FittedPath]:
+    """Drop paths that overlap a stronger one and are weaker than ``cfg.overlap_db`` relative to it."""
+    rel = 10 ** (cfg.overlap_db / 20)
+    cell = _cell(fit)
+    keep = []
+    for p in paths:
+        residue = any(
+            abs(q.gain) > abs(p.gain)
+            and abs(np.angle(np.exp(1j * (q.azimuth - p.azimuth)))) < cfg.overlap_direction
+            and (abs(q.time - p.time) < cell or (
+                abs(q.time - p.time) < fit.duration and abs(q.gain) * rel > abs(p.gain)
+            ))
+            for q in paths
+        )
+        if not residue:
+            keep.append(p)
+    if len(keep) == len(paths):
+        return paths
+    keep, fit.residual = _solve_gains(fit, keep)
+    return keep
+
+
+def _prune(fit, paths, penalty) -> list[FittedPath]:
+    """Drop, weakest first, the paths whose removal costs less than the penalty (eq. 3)."""
+    paths = list(paths)
+    while len(paths) > 1:
+        k = int(np.argmin([abs(p.gain) for p in paths]))
+        rest, res = _solve_gains(fit, paths[:k] + paths[k + 1 :])
+        if _energy(res) - _energy(fit.residual) > penalty:
+            break
+        paths, fit.residual = rest, res
+    return paths
+
+
+def _update_wavelet(fit, paths, support: float, noise_sd: float) -> list[FittedPath]:
+    """The wavelet that best explains the data given the paths, time-limited; paths re-timed.
+
+    Per bin, eq. 1 is linear in W(f): W = sum_m conj(H_m) X_m / sum_m |H_m|^2
+    with H_m(f) = sum_k g_k exp(-j 2 pi f (t_k - a_m(u_k))). The result is
+    limited to ``support`` s around its time origin, its energy kept, its
+    origin moved to its own envelope edge (every path's time moves with it),
+    and the gains solved again.
+    """
+    if not paths:
+        return paths
+    H = sum(p.gain * a for p, a in zip(paths, _atoms(fit, paths, wavelet=False), strict=True))
+    den = (np.abs(H) ** 2).sum(axis=1)
+    ok = den > 1e-12 * den.max()
+    W = fit.wavelet.copy()
+    W[ok] = (np.conj(H[ok]) * fit.data[ok]).sum(axis=1) / den[ok]
+    # back to time (origin at sample nfft / 2), limited to [-pre, support - pre]
+    half = fit.nfft // 2
+    y = _irfft_band(W * np.exp(-2j * np.pi * fit.freqs * half / fit.fs), fit.bins, fit.nfft)
+    # (a turned copy's tails reach beyond its envelope: a support as long again either side)
+    span = int(round(support * fit.fs))
+    i0 = max(half - span, 0)
+    i1 = min(half + 2 * span, fit.nfft)
+    w = _tapered(y, i0, i1, fit.fs)
+    shift = _origin(w, noise_sd) + i0 - half  # the new origin, samples after the old one
+    if not np.isfinite(shift) or not len(w):
+        return paths
+    # w[0] is (i0 - half - shift) samples after the new origin: advance it by as much
+    Wn = np.fft.rfft(w, fit.nfft)[fit.bins] * np.exp(
+        2j * np.pi * fit.freqs * (half + shift - i0) / fit.fs
+    )
+    Wn *= np.sqrt(fit.w_energy / max(np.sum(np.abs(Wn) ** 2), 1e-300))
+    fit.wavelet = Wn
+    moved = [FittedPath(p.time + shift / fit.fs, p.azimuth, p.elevation, p.gain) for p in paths]
+    moved, fit.residual = _solve_gains(fit, moved)
+    return moved
+
+
+def _fit(X, f, bins, nfft, noise_var, mics, c, fs, w, origin, n) -> MultipathFit:
+    """A fit with no path yet, of wavelet ``w`` whose time origin is sample ``origin``."""
+    W = np.fft.rfft(w, nfft)[bins] * np.exp(2j * np.pi * f * origin / fs)
+    return MultipathFit(
+        [], W, f, bins, nfft, X.copy(), float(noise_var), mics, float(c), float(fs), X,
+        float(np.sum(np.abs(W) ** 2)), len(w) / fs, int(n),
+    )
+
+
+def _energy(R) -> float:
+    """Residual energy summed over channels, in spectral units."""
+    return float(np.sum(np.abs(R) ** 2))
+
+
+def _sweep(fit, paths, cfg: MultipathConfig, sweeps: int) -> list[FittedPath]:
+    """SAGE sweeps: each path re-estimated on the data less the others, then gains jointly."""
+    paths = list(paths)
+    for _ in range(sweeps):
+        for k, p in enumerate(paths):
+            R = fit.residual + p.gain * _atoms(fit, [p])[0]
+            t_lo, t_hi = p.time - cfg.refine_delay, p.time + cfg.refine_delay
+            # coarse, then fine: directions a half and an eighth of the width apart
+            w = cfg.refine_width
+            s, t, az, el, g = _best(fit, R, _local_dirs(p.azimuth, p.elevation, w, w / 2), t_lo, t_hi)
+            if np.isfinite(s):
+                s, t, az, el, g = _best(fit, R, _local_dirs(az, el, w / 4, w / 8), t_lo, t_hi)
+            if np.isfinite(s):
+                paths[k] = FittedPath(t, az, el, g)
+            fit.residual = R - paths[k].gain * _atoms(fit, [paths[k]])[0]
+        paths, fit.residual = _solve_gains(fit, paths)
+    return paths
