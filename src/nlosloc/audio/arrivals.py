@@ -284,19 +284,27 @@ def joint_arrivals(seg, fs, mics, c, band, noise_power, arrivals, cfg, min_coher
 
     planar = [x for x in arrivals if not x.vertical]
     vert = has_vertical_aperture(mics)
-    init = [(x.onset - t0, x.azimuth, x.elevation or 0.0) for x in arrivals]
-    ref = int(np.argmax([x.peak if not x.vertical else 0.0 for x in arrivals]))
+    mp = cfg.multipath
+    # the fitted window: from a little before the first arrival to the span's end and a
+    # wavelet's length after it (times below are from its start)
     t_first = planar[0].onset - t0
+    i0 = max(int(np.floor((t_first - 4e-3) * fs)), 0)
+    i1 = min(int(np.ceil((t_first + mp.span + mp.max_wavelet) * fs)), seg.shape[0])
+    t_a = t0 + i0 / fs
+    inside = [x for x in arrivals if x.onset - t_a < (i1 - i0) / fs - mp.max_wavelet / 2]
+    init = [(x.onset - t_a, x.azimuth, x.elevation or 0.0) for x in inside]
+    ref = int(np.argmax([x.peak if not x.vertical else 0.0 for x in inside]))
     fit = fit_multipath(
-        seg, fs, mics, c, band, noise_power, init, t_first, cfg.multipath, ref, min_coherence
+        seg[i0:i1], fs, mics, c, band, noise_power, init, t_first - i0 / fs, mp, ref, min_coherence
     )
     if fit is None or not fit.paths:
         return arrivals
-    out = [_path_arrival(fit, k, seg.shape[0], noise_power, cfg, vert) for k in range(len(fit.paths))]
-    out = [dataclasses.replace(x, onset=x.onset + t0) for x in out if x is not None]
+    n = i1 - i0
+    out = [_path_arrival(fit, k, n, noise_power, cfg, vert) for k in range(len(fit.paths))]
+    out = [dataclasses.replace(x, onset=x.onset + t_a) for x in out if x is not None]
     # later arrivals beyond the fitted span stay as the detector found them
-    t_end = t_first + t0 + cfg.multipath.span
-    out += [x for x in arrivals if x.onset > t_end]
+    t_end = t_first + t0 + mp.span
+    out += [x for x in arrivals if x.onset > t_end and x not in inside]
     out.sort(key=lambda x: x.onset)
     return out[: cfg.max_arrivals]
 

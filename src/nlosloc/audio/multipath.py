@@ -237,9 +237,21 @@ def _correlations(fit, R, dirs, t_lo, t_hi, steer=None):
 
 
 def _steering(fit, dirs) -> np.ndarray:
-    """exp(-j 2 pi f a_m(u)) of directions ``(D, 2)``, ``(D, F, M)``: the beam's phases."""
-    adv = plane_wave_advance(fit.mics, fit.c, dirs[:, 0], dirs[:, 1])  # (D, M)
-    return np.exp(-2j * np.pi * adv[:, None, :] * fit.freqs[None, :, None])
+    """exp(-j 2 pi f a_m(u)) of directions ``(D, 2)``, ``(D, F, M)``: the beam's phases.
+
+    Kept per direction (to 1e-6 rad) in ``fit.cache``: the sweeps come back to
+    the directions of converged paths.
+    """
+    cache = fit.cache.setdefault("steer", {})
+    keys = [(round(float(a), 6), round(float(e), 6)) for a, e in dirs]
+    new = [i for i, k in enumerate(keys) if k not in cache]
+    if new:
+        d = dirs[new]
+        adv = plane_wave_advance(fit.mics, fit.c, d[:, 0], d[:, 1])  # (D, M)
+        st = np.exp(-2j * np.pi * adv[:, None, :] * fit.freqs[None, :, None])
+        for j, i in enumerate(new):
+            cache[keys[i]] = st[j]
+    return np.stack([cache[k] for k in keys])
 
 
 def _peak(fit, cc, i0, dirs, mask=None):
@@ -449,7 +461,8 @@ def fit_multipath(
     cfg = cfg or MultipathConfig()
     mics = np.asarray(mics, dtype=float)
     n = seg.shape[0]
-    nfft = int(2 ** np.ceil(np.log2(2 * n)))
+    # (room for a copy's tail past the end: the transforms are circular)
+    nfft = int(2 ** np.ceil(np.log2(n + cfg.max_wavelet * fs)))
     X, f, bins = band_spectra_of(seg, fs, band, nfft)
     noise_sd = float(np.sqrt(max(noise_var, 1e-300) / mics.shape[0]))
     t_ref, az_ref, el_ref = init[reference]
@@ -512,7 +525,9 @@ def _grow(fit, paths, cfg, t_lo, t_hi, penalty) -> list[FittedPath]:
         if not e0 - _energy(res) > penalty:
             break
         fit.residual = res
-        paths = _sweep(fit, trial, cfg, 1)
+        # (only the new path and those it overlaps in time move much)
+        near = [k for k, p in enumerate(trial) if abs(p.time - t) < 2 * fit.duration]
+        paths = _sweep(fit, trial, cfg, 1, near)
     return paths
 
 
@@ -602,11 +617,12 @@ def _energy(R) -> float:
     return float(np.sum(np.abs(R) ** 2))
 
 
-def _sweep(fit, paths, cfg: MultipathConfig, sweeps: int) -> list[FittedPath]:
-    """SAGE sweeps: each path re-estimated on the data less the others, then gains jointly."""
+def _sweep(fit, paths, cfg: MultipathConfig, sweeps: int, which=None) -> list[FittedPath]:
+    """SAGE sweeps: each path (of ``which``) re-estimated on the data less the others, then gains jointly."""
     paths = list(paths)
     for _ in range(sweeps):
-        for k, p in enumerate(paths):
+        for k in range(len(paths)) if which is None else which:
+            p = paths[k]
             R = fit.residual + p.gain * _atoms(fit, [p])[0]
             t_lo, t_hi = p.time - cfg.refine_delay, p.time + cfg.refine_delay
             # coarse, then fine: directions a half and an eighth of the width apart
