@@ -39,6 +39,14 @@ class MultipathConfig:
         it is what an imperfect template leaves of the fitted path, not a path.
     alternations : int
         Rounds of paths-then-wavelet re-estimation.
+    dynamic_range_db : float
+        Paths more than this below the strongest are not kept (what an imperfect
+        template leaves at a high SNR; the localizer needs the arrivals within
+        10 dB of the first).
+    satellite_direction : float
+        Before the wavelet is re-estimated, a path this close in direction to a
+        stronger one, within the wavelet's length, is taken as a lobe of the
+        wavelet that the first window missed (about the directions' error).
     max_wavelet : float
         An event whose reference beam does not decay within this is not impulsive
         (a voice, a tone) and is not fitted.
@@ -55,12 +63,15 @@ class MultipathConfig:
     overlap_direction: float = np.deg2rad(10.0)
     overlap_db: float = -12.0
     alternations: int = 3
+    satellite_direction: float = np.deg2rad(2.5)
+    dynamic_range_db: float = 25.0
     max_wavelet: float = 0.008
 
     def __post_init__(self):
         require_positive(self, "span", "max_paths", "sweeps", "search_step")
         require_positive(self, "refine_width", "refine_delay", "bic_params", "overlap_direction")
-        require_positive(self, "alternations", "max_wavelet")
+        require_positive(self, "alternations", "max_wavelet", "satellite_direction")
+        require_positive(self, "dynamic_range_db")
 
 
 @dataclass(frozen=True)

@@ -482,10 +482,17 @@ def fit_multipath(
     paths = _grow(fit, _sweep(fit, paths, cfg, cfg.sweeps), cfg, t_lo, t_hi, penalty)
     # the wavelet from all the paths, the paths with it, in turn; then what they leave
     for _ in range(cfg.alternations):
+        # a copy of a path from its own direction, within the wavelet's length of it, is
+        # the part of the wavelet the first window missed (a second lobe): it goes back in
+        paths = _drop_satellites(fit, paths, cfg)
         paths = _update_wavelet(fit, paths, fit.duration, noise_sd)
         paths = _prune(fit, _sweep(fit, paths, cfg, 1), penalty)
     paths = _grow(fit, paths, cfg, t_lo, t_hi, penalty)
     paths = _drop_residues(fit, _prune(fit, paths, penalty), cfg)
+    top = max(abs(p.gain) for p in paths)
+    weak = [p for p in paths if abs(p.gain) < top * 10 ** (-cfg.dynamic_range_db / 20)]
+    if weak:
+        paths, fit.residual = _solve_gains(fit, [p for p in paths if p not in weak])
     fit.paths = sorted(paths, key=lambda p: p.time)
     return fit
 
@@ -504,7 +511,8 @@ def _grow(fit, paths, cfg, t_lo, t_hi, penalty) -> list[FittedPath]:
 
     A candidate must also be a plane wave: the SRP-PHAT of the residual over
     its window, toward it, must reach ``fit.min_coherence`` (what noise alone
-    does not reach), or the growth stops.
+    does not reach); and it must be within ``cfg.dynamic_range_db`` of the
+    strongest path; or the growth stops.
     """
     vertical = bool(np.ptp(fit.mics[:, 2]) > 0.01)
     els = np.deg2rad([-60.0, -30.0, 0.0, 30.0, 60.0]) if vertical else np.zeros(1)
@@ -518,6 +526,9 @@ def _grow(fit, paths, cfg, t_lo, t_hi, penalty) -> list[FittedPath]:
             break
         fine = _local_dirs(az, el, cfg.search_step, cfg.search_step / 8)
         s, t, az, el, g = _best(fit, fit.residual, fine, t - 0.25e-3, t + 0.25e-3)
+        strongest = max((abs(p.gain) for p in paths), default=0.0)
+        if abs(g) < strongest * 10 ** (-cfg.dynamic_range_db / 20):
+            break
         if fit.coherence(fit.residual, t, az, el) < fit.min_coherence:
             break
         e0 = _energy(fit.residual)
@@ -529,6 +540,25 @@ def _grow(fit, paths, cfg, t_lo, t_hi, penalty) -> list[FittedPath]:
         near = [k for k, p in enumerate(trial) if abs(p.time - t) < 2 * fit.duration]
         paths = _sweep(fit, trial, cfg, 1, near)
     return paths
+
+
+def _drop_satellites(fit, paths, cfg) -> list[FittedPath]:
+    """Drop paths within the wavelet's length and ``cfg.satellite_direction`` of a stronger one."""
+    keep = [
+        p
+        for p in paths
+        if not any(
+            abs(q.gain) > abs(p.gain)
+            and abs(q.time - p.time) < fit.duration
+            and abs(np.angle(np.exp(1j * (q.azimuth - p.azimuth)))) < cfg.satellite_direction
+            and abs(q.elevation - p.elevation) < cfg.satellite_direction
+            for q in paths
+        )
+    ]
+    if len(keep) == len(paths):
+        return paths
+    keep, fit.residual = _solve_gains(fit, keep)
+    return keep
 
 
 def _drop_residues(fit, paths, cfg) -> list[FittedPath]:

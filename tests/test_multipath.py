@@ -1,0 +1,108 @@
+"""The joint multi-path fit (issue 12, section 2) on plane-wave mixtures with known paths."""
+
+import numpy as np
+import pytest
+
+from nlosloc.arrays import preset, ring
+from nlosloc.audio.beamform import plane_wave_advance
+from nlosloc.audio.config import MultipathConfig
+from nlosloc.audio.multipath import fit_multipath
+from nlosloc.sim.signals import clicker_pulse, gabor_pulse, ricker_pulse
+
+FS = 48000.0
+C = 343.0
+
+
+def mixture(mics, paths, n=1440, noise=1e-3, seed=0):
+    """Channels ``(n, M)``: each path ``(time, azimuth, waveform)`` a plane wave (waveform[0] at time)."""
+    nfft = 4 * n
+    f = np.fft.rfftfreq(nfft, 1 / FS)
+    X = np.zeros((len(f), len(mics)), complex)
+    for t, az, w in paths:
+        a = plane_wave_advance(mics, C, az)[0]
+        X += np.fft.rfft(w, nfft)[:, None] * np.exp(-2j * np.pi * f[:, None] * (t - a[None, :]))
+    x = np.fft.irfft(X, nfft, axis=0)[:n]
+    return x + noise * np.random.default_rng(seed).standard_normal(x.shape)
+
+
+def turned(w, phase):
+    """``w`` with every frequency's phase turned by ``phase`` rad (an edge's constant turn)."""
+    W = np.fft.rfft(w, 4 * len(w))
+    return np.fft.irfft(W * np.exp(1j * phase), 4 * len(w))[: 2 * len(w)]
+
+
+def fit(mics, x, band, noise, init, **kw):
+    nv = noise**2 * 2 * (band[1] - band[0]) / FS  # in-band variance of white noise
+    return fit_multipath(x, FS, mics, C, band, nv, init, init[0][0], MultipathConfig(**kw))
+
+
+def test_two_arrivals_half_a_pulse_and_five_degrees_apart_are_both_found():
+    # the issue's case: a diffraction (turned -45 degrees), then a specular 1.5 ms and 5
+    # degrees after it and 5 dB stronger; the detector handed on only the first
+    mics = ring(8, 0.1, height=0.0)
+    p = ricker_pulse(FS, 1000.0)
+    az0, az1 = 0.3, 0.3 + np.deg2rad(5.0)
+    x = mixture(mics, [(0.0085, az0, turned(p, -np.pi / 4)), (0.010, az1, 10 ** (5 / 20) * p)])
+    out = fit(mics, x, (300.0, 3000.0), 1e-3, [(0.0098, az0, 0.0)]).paths
+    assert len(out) == 2
+    a, b = out
+    assert abs((b.time - a.time) - 1.5e-3) < 0.03e-3
+    assert abs(np.degrees(a.azimuth - az0)) < 1.0
+    assert abs(np.degrees(b.azimuth - az1)) < 1.0
+    assert abs(20 * np.log10(abs(b.gain) / abs(a.gain)) - 5.0) < 1.5
+    # the relative phase is the edge's turn
+    turn = np.degrees(np.angle(b.gain / a.gain))
+    assert abs(turn - 45.0) < 10.0
+
+
+@pytest.mark.parametrize("kind", ["ricker", "gabor", "clicker"])
+def test_separate_arrivals_are_timed_scaled_and_counted(kind):
+    # three arrivals of any pulse, 4.5 and 8 ms apart, at 30 dB: three paths, no more
+    mics = ring(8, 0.1, height=0.0)
+    p = {
+        "ricker": lambda: ricker_pulse(FS, 1000.0),
+        "gabor": lambda: gabor_pulse(FS, 1000.0, 2.0),
+        "clicker": lambda: clicker_pulse(FS),
+    }[kind]()
+    p = p / np.abs(p).max()
+    band = (300.0, 3000.0) if kind != "clicker" else (300.0, 8000.0)
+    truth = [(0.008, 0.3, 1.0), (0.0125, 1.3, 10 ** (3 / 20)), (0.016, -2.0, 0.5)]
+    x = mixture(mics, [(t, az, g * p) for t, az, g in truth], noise=0.03)
+    out = fit(mics, x, band, 0.03, [(0.008, 0.3, 0.0)]).paths
+    assert len(out) == 3
+    for q, (t, az, g) in zip(out, truth, strict=True):
+        assert abs((q.time - out[0].time) - (t - truth[0][0])) < 0.03e-3
+        assert abs(np.degrees(np.angle(np.exp(1j * (q.azimuth - az))))) < 1.0
+        assert abs(20 * np.log10(abs(q.gain) / abs(out[0].gain) / g)) < 1.0
+
+
+def test_a_small_square_resolves_two_arrivals_within_three_degrees():
+    # issue 12's small-array target: 3 degrees RMS with the 4-mic 46 mm square
+    mics = preset("square-46")
+    p = ricker_pulse(FS, 1500.0)
+    truth = [(0.008, 0.5, 1.0), (0.011, 2.0, 1.2)]
+    errs = []
+    for seed in range(4):
+        x = mixture(mics, [(t, az, g * p) for t, az, g in truth], noise=0.01, seed=seed)
+        out = fit(mics, x, (300.0, 4000.0), 0.01, [(0.008, 0.5, 0.0)]).paths
+        assert len(out) == 2
+        errs += [np.degrees(np.angle(np.exp(1j * (q.azimuth - az)))) for q, (_, az, _) in zip(out, truth, strict=True)]
+    assert np.sqrt(np.mean(np.square(errs))) < 3.0
+
+
+def test_a_sound_that_does_not_die_away_is_not_fitted():
+    # a voice or a tone has no wavelet to copy: the detector's arrivals stand
+    mics = ring(8, 0.1, height=0.0)
+    t = np.arange(int(0.03 * FS)) / FS
+    tone = np.sin(2 * np.pi * 800.0 * t)
+    x = mixture(mics, [(0.005, 0.3, tone)], n=1920)
+    assert fit(mics, x, (300.0, 3000.0), 1e-3, [(0.005, 0.3, 0.0)]) is None
+
+
+def test_the_information_criterion_adds_nothing_to_noise():
+    # one arrival at 20 dB SNR: the criterion (eq. 3) keeps one path
+    mics = ring(8, 0.1, height=0.0)
+    p = ricker_pulse(FS, 1000.0)
+    x = mixture(mics, [(0.008, 1.0, 0.3 * p)], noise=0.03)
+    out = fit(mics, x, (300.0, 3000.0), 0.03, [(0.008, 1.0, 0.0)]).paths
+    assert len(out) == 1
