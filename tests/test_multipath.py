@@ -14,7 +14,7 @@ C = 343.0
 
 
 def mixture(mics, paths, n=1440, noise=1e-3, seed=0):
-    """Channels ``(n, M)``: each path ``(time, azimuth, waveform)`` a plane wave (waveform[0] at time)."""
+    """Channels ``(n, M)``: each path ``(time, azimuth, waveform)`` a plane wave (w[0] at time)."""
     nfft = 4 * n
     f = np.fft.rfftfreq(nfft, 1 / FS)
     X = np.zeros((len(f), len(mics)), complex)
@@ -86,7 +86,10 @@ def test_a_small_square_resolves_two_arrivals_within_three_degrees():
         x = mixture(mics, [(t, az, g * p) for t, az, g in truth], noise=0.01, seed=seed)
         out = fit(mics, x, (300.0, 4000.0), 0.01, [(0.008, 0.5, 0.0)]).paths
         assert len(out) == 2
-        errs += [np.degrees(np.angle(np.exp(1j * (q.azimuth - az)))) for q, (_, az, _) in zip(out, truth, strict=True)]
+        errs += [
+            np.degrees(np.angle(np.exp(1j * (q.azimuth - az))))
+            for q, (_, az, _) in zip(out, truth, strict=True)
+        ]
     assert np.sqrt(np.mean(np.square(errs))) < 3.0
 
 

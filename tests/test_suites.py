@@ -5,6 +5,7 @@ import json
 import numpy as np
 import pytest
 
+from nlosloc.bench.recording import EventTruth, TruePath
 from nlosloc.bench.report import markdown_table, summarize
 from nlosloc.bench.suites import Case, case_scene, event_truths, run_case, suite_cases, suite_names
 from nlosloc.cli import main
@@ -207,10 +208,13 @@ def test_bench_cli_checks_outputs_before_running(tmp_path, capsys):
     assert "not a folder" in capsys.readouterr().err
 
 
-def _arrival(onset, azimuth, snr=20.0):
+def _arrival(onset, azimuth, snr=20.0, level_db=None):
     from nlosloc.audio.arrivals import Arrival
 
-    return Arrival(onset, azimuth, None, 0.9, 1.0, snr)
+    if level_db is None:
+        return Arrival(onset, azimuth, None, 0.9, 1.0, snr)
+    f = np.array([500.0, 1000.0, 2000.0])
+    return Arrival(onset, azimuth, None, 0.9, 1.0, snr, f, np.asarray(level_db, dtype=float))
 
 
 def test_paths_are_scored_against_the_arrivals_resolved():
@@ -249,12 +253,40 @@ def test_paths_are_scored_against_the_arrivals_resolved():
             "onset_bias_ms": 0.2,
             "onset_spread_ms": 0.0,
             "dt_error_ms": 0.1,
+            "dt_rms_ms": 0.1,
             "direction_error_deg": 0.0,
+            "direction_rms_deg": 0.0,
+            "level_error_db": np.nan,
+            "level_p90_db": np.nan,
         },
         nan_ok=True,
     )
     # an event the front end missed: every path missed
     assert not any(r.found for r in score_paths(truth, []))
+    # a first detected arrival that is not the first path (20 ms late) does not find it
+    late = SimpleNamespace(t=1.03, pose=np.array([0.0, 0.0, yaw]), arrivals=[arrivals[2]])
+    assert not score_paths(truth, [late])[0].found
+
+
+def test_the_level_difference_is_scored_against_the_paths_spectra():
+    # eq. 5 as a band mean: measured 9 dB between the arrivals, true 7 dB -> error +2 dB
+    from types import SimpleNamespace
+
+    from nlosloc.bench.arrivals import score_paths
+
+    f = np.array([0.0, 4000.0])
+    paths = [
+        TruePath("diffraction", 1.010, 0.5, 3.4, 1, (f, np.array([-20.0, -28.0]))),
+        TruePath("reflection", 1.013, 2.0, 4.5, 1, (f, np.array([-13.0, -21.0]))),
+    ]
+    truth = [EventTruth(1.0, 3.0, 2.0, False, 40.0, paths)]
+    arrivals = [
+        _arrival(1.0101, 0.5, level_db=[-30, -31, -33]),
+        _arrival(1.0131, 2.0, level_db=[-21, -22, -24]),
+    ]
+    an = SimpleNamespace(t=1.0101, pose=np.zeros(3), arrivals=arrivals)
+    rows = score_paths(truth, [an])
+    assert rows[1].level_error_db == pytest.approx(2.0)
 
 
 def test_a_crashing_method_is_reported_and_its_clicks_missed(monkeypatch):

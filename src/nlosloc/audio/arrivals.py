@@ -266,11 +266,25 @@ def extract_arrivals(
     arrivals.sort(key=lambda x: x.onset)
     if cfg.multipath.enabled and any(not x.vertical for x in arrivals):
         with stage(timer, "joint fit"):
-            arrivals = joint_arrivals(seg, fs, mics, c, band, noise_power, arrivals, cfg, coh_floor, t0 + a / fs)
+            arrivals = joint_arrivals(
+                seg,
+                fs,
+                mics,
+                c,
+                band,
+                noise_power,
+                arrivals,
+                cfg,
+                coh_floor,
+                t0 + a / fs,
+                (start - a) / fs,
+            )
     return arrivals, (times + t0 + a / fs, grid, srp, power)
 
 
-def joint_arrivals(seg, fs, mics, c, band, noise_power, arrivals, cfg, min_coherence, t0):
+def joint_arrivals(
+    seg, fs, mics, c, band, noise_power, arrivals, cfg, min_coherence, t0, t_detect=np.inf
+):
     """The arrivals re-measured, and completed, by the joint fit of the event's early part.
 
     The detector's arrivals (``onset`` in session time, ``t0`` that of
@@ -278,7 +292,10 @@ def joint_arrivals(seg, fs, mics, c, band, noise_power, arrivals, cfg, min_coher
     strongest gives the first wavelet. Each fitted path becomes an arrival
     timed by the fit, whose level, spectrum and coherence are measured on the
     beam toward it with every other path taken out. The detector's arrivals
-    stand when the event is not impulsive enough to be fitted.
+    stand when the event is not impulsive enough to be fitted. Paths are sought
+    from a millisecond before the first arrival or the event detector's onset
+    (``t_detect``, s from ``seg[0]``), whichever is earlier: the detector may
+    have fired on a later, stronger arrival than the first it found.
     """
     from nlosloc.audio.multipath import fit_multipath
 
@@ -287,9 +304,10 @@ def joint_arrivals(seg, fs, mics, c, band, noise_power, arrivals, cfg, min_coher
     mp = cfg.multipath
     # the fitted window: from a little before the first arrival to the span's end and a
     # wavelet's length after it (times below are from its start)
-    t_first = planar[0].onset - t0
+    t_first = min(planar[0].onset - t0, t_detect)
     i0 = max(int(np.floor((t_first - 4e-3) * fs)), 0)
-    i1 = min(int(np.ceil((t_first + mp.span + mp.max_wavelet) * fs)), seg.shape[0])
+    t_last = max(t_first + mp.span, planar[0].onset - t0)  # (the first found is in)
+    i1 = min(int(np.ceil((t_last + mp.max_wavelet) * fs)), seg.shape[0])
     t_a = t0 + i0 / fs
     inside = [x for x in arrivals if x.onset - t_a < (i1 - i0) / fs - mp.max_wavelet / 2]
     init = [(x.onset - t_a, x.azimuth, x.elevation or 0.0) for x in inside]
@@ -299,9 +317,20 @@ def joint_arrivals(seg, fs, mics, c, band, noise_power, arrivals, cfg, min_coher
     )
     if fit is None or not fit.paths:
         return arrivals
-    n = i1 - i0
-    out = [_path_arrival(fit, k, n, noise_power, cfg, vert) for k in range(len(fit.paths))]
+    out = [_path_arrival(fit, k, seg[i0:i1], noise_power, cfg, vert) for k in range(len(fit.paths))]
     out = [dataclasses.replace(x, onset=x.onset + t_a) for x in out if x is not None]
+    # a path the detector did not find must be as coherent on its own beam as it asks
+    # (each detector arrival vouches for the fitted path nearest to it, from its direction)
+    vouched = set()
+    for d in inside:
+        near = [
+            (abs(x.onset - d.onset), i)
+            for i, x in enumerate(out)
+            if abs(wrap_angle(x.azimuth - d.azimuth)) < cfg.same_direction
+        ]
+        if near:
+            vouched.add(min(near)[1])
+    out = [x for i, x in enumerate(out) if i in vouched or x.coherence >= min_coherence]
     # later arrivals beyond the fitted span stay as the detector found them
     t_end = t_first + t0 + mp.span
     out += [x for x in arrivals if x.onset > t_end and x not in inside]
@@ -309,18 +338,30 @@ def joint_arrivals(seg, fs, mics, c, band, noise_power, arrivals, cfg, min_coher
     return out[: cfg.max_arrivals]
 
 
-def _path_arrival(fit, k: int, n: int, noise_power: float, cfg: ArrivalConfig, vertical: bool):
-    """Arrival of fitted path ``k``: its time and direction, level and spectrum of its own beam."""
-    from nlosloc.audio.multipath import own_signals
+def _path_arrival(fit, k: int, seg, noise_power: float, cfg: ArrivalConfig, vertical: bool):
+    """Arrival of fitted path ``k``: its direction; its onset, level and spectrum on its own beam.
+
+    The own beam is that of ``seg`` (the fitted window, full band) less every
+    other path's fitted copy.
+    """
+    from nlosloc.audio.multipath import others_signals
 
     p = fit.paths[k]
     fs = fit.fs
-    x = own_signals(fit, k)[:n]  # (n, M): the data less every other path
+    x = seg - others_signals(fit, k)[: len(seg)]  # (n, M)
     y = beam(x, fs, fit.mics, fit.c, p.azimuth, p.elevation)
     i = int(np.floor(p.time * fs))
     noise_sd = float(np.sqrt(noise_power))
-    lo = max(i - int(round(0.5e-3 * fs)), 0)
-    s0 = max(int(np.floor(lo + leading_edge(y[lo:], 0.0, noise_sd, int(round(cfg.frame * fs))))) - 4, 0)
+    # timed as the detector times an arrival, on its own beam: the same feature for every
+    # path whatever its shape (the fitted delay aligns a diffraction's centroid instead)
+    fl = int(round(cfg.frame * fs))
+    lo, hi = max(i - int(1.5 * fl), 0), min(i + fl + fl // 2, len(y))
+    if hi - lo < 16:
+        return None
+    yw = y[lo:hi]
+    coarse = aic_onset(yw)
+    onset = lo + envelope_edge(yw, coarse, noise_sd, fl)
+    s0 = max(int(np.floor(lo + leading_edge(yw, coarse, noise_sd, fl))) - 4, 0)
     dw = max(int(round(cfg.direction_window * fs)), 16)
     win = x[s0 : s0 + dw]
     if len(win) < 16:
@@ -329,7 +370,10 @@ def _path_arrival(fit, k: int, n: int, noise_power: float, cfg: ArrivalConfig, v
     coh = float(srp_phat(Xw, f, fit.mics, fit.c, np.array([p.azimuth]), p.elevation)[0])
     yb = y[s0 : s0 + max(dw, int(cfg.spectrum_window * fs)) + 32]
     peak = float(np.max(np.abs(yb[:dw])))
-    snr = 10 * np.log10(max(float(band_spectra(win.T, fs, (fit.freqs[0], fit.freqs[-1]))[2]), 1e-300) / max(noise_power, 1e-300))
+    snr = 10 * np.log10(
+        max(float(band_spectra(win.T, fs, (fit.freqs[0], fit.freqs[-1]))[2]), 1e-300)
+        / max(noise_power, 1e-300)
+    )
     sw = min(int(round(cfg.spectrum_window * fs)), len(yb))
     taper = np.ones(sw)
     q = max(sw // 4, 1)
@@ -340,7 +384,7 @@ def _path_arrival(fit, k: int, n: int, noise_power: float, cfg: ArrivalConfig, v
     band = (fit.freqs[0], fit.freqs[-1])
     sel = (freqs >= band[0]) & (freqs <= band[1])
     return Arrival(
-        onset=float(p.time),
+        onset=float(onset / fs),
         azimuth=float(np.angle(np.exp(1j * p.azimuth))),
         elevation=float(p.elevation) if vertical else None,
         coherence=coh,

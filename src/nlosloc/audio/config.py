@@ -30,7 +30,8 @@ class MultipathConfig:
     refine_delay : float
         Half-width of a path's delay re-estimate.
     bic_params : int
-        Real parameters per path in the information criterion (3).
+        Real parameters per path in the information criterion (3): delay,
+        azimuth, complex gain and complex tilt.
     overlap_direction : float
         A new path within this of a fitted one's direction, and within the
         wavelet's length of its time, overlaps it ...
@@ -59,11 +60,11 @@ class MultipathConfig:
     search_step: float = np.deg2rad(2.0)
     refine_width: float = np.deg2rad(4.0)
     refine_delay: float = 0.4e-3
-    bic_params: int = 4
+    bic_params: int = 6
     overlap_direction: float = np.deg2rad(10.0)
     overlap_db: float = -12.0
     alternations: int = 3
-    satellite_direction: float = np.deg2rad(2.5)
+    satellite_direction: float = np.deg2rad(1.5)
     dynamic_range_db: float = 25.0
     max_wavelet: float = 0.008
 

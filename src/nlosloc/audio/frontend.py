@@ -157,8 +157,8 @@ def analyse_audio(
         ``progress(done, total)`` after each event.
     timer : nlosloc.timing.StageTimer, optional
         Adds the time of event detection, of beamforming (the short-time
-        direction maps) and of the rest of arrival extraction (band, noise,
-        onsets, direction refinement, spectra).
+        direction maps), of the joint multi-path fit and of the rest of arrival
+        extraction (band, noise, onsets, direction refinement, spectra).
 
     Returns
     -------
@@ -171,7 +171,8 @@ def analyse_audio(
         events = detect_events(audio, fs, cfg.events)
     out = []
     prev_stop = 0
-    bf0 = timer.seconds.get("beamforming", 0.0) if timer is not None else 0.0
+    seen = ("beamforming", "joint fit")
+    before = {k: timer.seconds.get(k, 0.0) for k in seen} if timer is not None else {}
     t_arrivals = time.perf_counter()
     for k, ev in enumerate(events):
         noise = _noise_segment(
@@ -217,8 +218,9 @@ def analyse_audio(
         if progress:
             progress(k + 1, len(events))
     if timer is not None:
-        # arrival extraction, less the beamforming already counted
+        # arrival extraction, less the beamforming and the joint fit already counted
         spent = time.perf_counter() - t_arrivals
-        timer.seconds["arrival extraction"] += spent - (timer.seconds["beamforming"] - bf0)
+        counted = sum(timer.seconds.get(k, 0.0) - before[k] for k in seen)
+        timer.seconds["arrival extraction"] += spent - counted
         timer.calls["arrival extraction"] += 1
     return out

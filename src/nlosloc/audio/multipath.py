@@ -21,18 +21,23 @@ matched filter
 
 B_k the residual's beam toward u; then all gains are solved jointly by least
 squares, which splits the energy of paths that overlap in time and direction.
-New paths are added from the residual's largest matched-filter peak while the
-Bayesian information criterion improves (Schwarz 1978; 4 real parameters per
-path):
+Each copy also has a tilted part, W(f) ln(f / f_c) with its own complex
+coefficient, which takes up an edge's spectral slope (f^(-1/2) deep in the
+shadow) to first order. New paths are added from the residual's largest
+matched-filter peak while the Bayesian information criterion improves
+(Schwarz 1978; p = 6 real parameters per path: delay, azimuth, gain, tilt):
 
-    (E_K - E_{K+1}) / sigma^2 > 4 ln(N_obs)                                    (3)
+    (E_K - E_{K+1}) / sigma^2 > p ln(N_obs)                                    (3)
 
 with E the residual energy summed over channels, sigma^2 the in-band noise
-variance per sample and N_obs the real degrees of freedom of the band.
+variance per sample and N_obs = 2 F M the real degrees of freedom of the band's
+F bins on M channels.
 
-The delay of the fitted copy times each arrival by one feature: the wavelet's
-time origin is its own envelope edge (:func:`~nlosloc.audio.onset.envelope_edge`),
-so every path, measured on the same template, is timed by the same rule.
+The wavelet's time origin is its own envelope edge
+(:func:`~nlosloc.audio.onset.envelope_edge`); the front end times each fitted
+path by that same rule on its own beam (the data less every other path's copy),
+so that measured and predicted arrival times are one feature whatever a path's
+shape (:func:`nlosloc.audio.arrivals.joint_arrivals`).
 """
 
 from __future__ import annotations
@@ -42,8 +47,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from nlosloc.audio.beamform import plane_wave_advance
-from nlosloc.audio.onset import envelope_edge
 from nlosloc.audio.config import MultipathConfig
+from nlosloc.audio.onset import envelope_edge
 
 
 @dataclass(frozen=True)
@@ -58,12 +63,18 @@ class FittedPath:
         rad, robot frame.
     gain : complex
         Complex amplitude relative to the wavelet.
+    tilt : complex
+        Coefficient of the wavelet's tilted copy W(f) ln(f / f_c) (f_c the band's
+        geometric centre): a spectral slope such as an edge's f^(-1/2), to first
+        order, so that a diffraction fitted with a reflection's wavelet leaves no
+        satellite copy beside it.
     """
 
     time: float
     azimuth: float
     elevation: float
     gain: complex
+    tilt: complex = 0j
 
 
 @dataclass
@@ -120,11 +131,10 @@ class MultipathFit:
 
     def copy_spectra(self, k: int) -> np.ndarray:
         """Spectra ``(F, M)`` of path ``k``'s fitted copy at every channel (eq. 1)."""
-        p = self.paths[k]
-        return p.gain * _atoms(self, [p])[0]
+        return _copy(self, self.paths[k])
 
     def coherence(self, spectra: np.ndarray, t: float, az: float, el: float) -> float:
-        """SRP-PHAT (0..1) toward a direction of ``spectra`` ``(F, M)`` over the wavelet's window at ``t``."""
+        """SRP-PHAT (0..1) of ``spectra`` ``(F, M)`` toward a direction, the wavelet at ``t``."""
         from nlosloc.audio.beamform import srp_phat, whitened_spectra
 
         x = np.fft.irfft(_full(spectra, self.bins, self.nfft), self.nfft, axis=0)
@@ -146,9 +156,14 @@ class MultipathFit:
         return _irfft_band(b, self.bins, self.nfft)
 
 
-def own_signals(fit: MultipathFit, k: int) -> np.ndarray:
-    """Channels ``(nfft, M)`` with every fitted path but ``k`` taken out (band-limited)."""
-    return np.fft.irfft(_full(fit.residual + fit.copy_spectra(k), fit.bins, fit.nfft), fit.nfft, axis=0)
+def others_signals(fit: MultipathFit, k: int) -> np.ndarray:
+    """Channels ``(nfft, M)`` of every fitted path's copy but ``k``'s (band-limited).
+
+    The data less these is what the array would have heard of path ``k`` alone
+    (with the noise and whatever the model leaves).
+    """
+    model = fit.data - fit.residual - fit.copy_spectra(k)
+    return np.fft.irfft(_full(model, fit.bins, fit.nfft), fit.nfft, axis=0)
 
 
 def _full(spec, bins, nfft) -> np.ndarray:
@@ -167,8 +182,7 @@ def _irfft_band(spec, bins, nfft):
 
 def _steer(fit, az, el) -> np.ndarray:
     """exp(j 2 pi f a_m(u)) of one direction, ``(F, M)`` (channel m hears the wave early)."""
-    a = plane_wave_advance(fit.mics, fit.c, az, el)[0]
-    return np.exp(2j * np.pi * fit.freqs[:, None] * a[None, :])
+    return np.conj(_steering(fit, np.array([[az, el]]))[0])
 
 
 def _atoms(fit, paths, wavelet: bool = True) -> list[np.ndarray]:
@@ -181,18 +195,36 @@ def _atoms(fit, paths, wavelet: bool = True) -> list[np.ndarray]:
     ]
 
 
+def _tilt(fit) -> np.ndarray:
+    """ln(f / f_c) at the band's bins, f_c their geometric centre, ``(F,)``."""
+    f = fit.freqs
+    return np.log(f / np.sqrt(f[0] * f[-1])) if f[0] > 0 else np.zeros(len(f))
+
+
+def _copy(fit, p: FittedPath) -> np.ndarray:
+    """Spectra ``(F, M)`` of one path's copy: (g + h ln(f / f_c)) W(f) e^{...} (eq. 1)."""
+    return (p.gain + p.tilt * _tilt(fit))[:, None] * _atoms(fit, [p])[0]
+
+
 def _solve_gains(fit, paths) -> tuple[list[FittedPath], np.ndarray]:
-    """Least-squares complex gains of all paths jointly, and the residual spectra."""
+    """Least-squares gains and tilts of all paths jointly, and the residual spectra."""
     if not paths:
         return [], fit.residual
-    A = np.stack([a.ravel() for a in _atoms(fit, paths)], axis=1)  # (F M, K)
+    L = _tilt(fit)[:, None]
+    cols = []
+    for a in _atoms(fit, paths):
+        cols += [a.ravel(), (a * L).ravel()]
+    A = np.stack(cols, axis=1)  # (F M, 2 K)
     x = fit.data.ravel()
     gram = A.conj().T @ A
     rhs = A.conj().T @ x
-    reg = 1e-9 * np.trace(gram).real / len(paths)
-    g = np.linalg.solve(gram + reg * np.eye(len(paths)), rhs)
+    reg = 1e-9 * np.trace(gram).real / len(cols)
+    g = np.linalg.solve(gram + reg * np.eye(len(cols)), rhs)
     res = (x - A @ g).reshape(fit.data.shape)
-    out = [FittedPath(p.time, p.azimuth, p.elevation, complex(gk)) for p, gk in zip(paths, g, strict=True)]
+    out = [
+        FittedPath(p.time, p.azimuth, p.elevation, complex(g[2 * k]), complex(g[2 * k + 1]))
+        for k, p in enumerate(paths)
+    ]
     return out, res
 
 
@@ -313,11 +345,51 @@ def _overlap_mask(fit, cc, i0, dirs, paths, cfg) -> np.ndarray:
     for p in paths:
         near_t = np.abs(t - p.time) < fit.duration
         dd = np.abs(np.angle(np.exp(1j * (dirs[:, 0] - p.azimuth))))
-        near_d = (dd < cfg.overlap_direction) & (np.abs(dirs[:, 1] - p.elevation) < cfg.overlap_direction)
+        near_d = (dd < cfg.overlap_direction) & (
+            np.abs(dirs[:, 1] - p.elevation) < cfg.overlap_direction
+        )
         zone = near_d[:, None] & near_t[None, :]
         same = near_d[:, None] & (np.abs(t - p.time) < cell)[None, :]
         ok &= ~(zone & (mag < rel * abs(p.gain))) & ~same
     return ok
+
+
+def _refine(fit, R, p: FittedPath, cfg) -> FittedPath:
+    """Path ``p`` re-estimated on ``R`` (the data less the others) near its delay and direction.
+
+    The maximum of |c(t, u)| (eq. 2) over ``p.time +- cfg.refine_delay`` and
+    ``p.azimuth +- cfg.refine_width``, from per-channel matched filters:
+    c(t, u) = mean_m q_m(t - a_m(u)) with q_m(t) = sum_f conj(W) R_m e^{j 2 pi f t} / sum|W|^2,
+    each computed once on a delay grid ``up`` times finer than the samples
+    (64 points per period of the band's top) and read by linear interpolation.
+    The peak is refined by parabolas in delay and azimuth.
+    """
+    fs = fit.fs
+    up = max(int(np.ceil(64 * float(fit.freqs[-1]) / fs)), 2)
+    reach = float(np.max(np.linalg.norm(fit.mics, axis=1))) / fit.c
+    tau0 = p.time - cfg.refine_delay - reach - 2 / fs
+    nt = int(np.ceil(2 * (cfg.refine_delay + reach + 2 / fs) * up * fs)) + 2
+    key = ("fine", nt, up)
+    if key not in fit.cache:
+        fit.cache[key] = np.exp(2j * np.pi * fit.freqs[:, None] * np.arange(nt) / (up * fs))
+    w = np.conj(fit.wavelet) * np.exp(2j * np.pi * fit.freqs * tau0) / fit.w_energy
+    q = (w[:, None] * R).T @ fit.cache[key]  # (M, nt): q_m(tau0 + j / (up fs))
+    azs = p.azimuth + np.arange(-cfg.refine_width, cfg.refine_width + 1e-12, cfg.refine_width / 8)
+    adv = plane_wave_advance(fit.mics, fit.c, azs, p.elevation)  # (D, M)
+    ts = p.time + np.arange(-cfg.refine_delay, cfg.refine_delay + 1e-12, 1 / (up * fs))
+    pos = ((ts[None, :, None] - adv[:, None, :]) - tau0) * up * fs  # (D, T, M)
+    j = np.clip(np.floor(pos).astype(int), 0, nt - 2)
+    frac = pos - j
+    m = np.arange(fit.mics.shape[0])
+    cc = (q[m, j] * (1 - frac) + q[m, j + 1] * frac).mean(axis=2)  # (D, T)
+    mag = np.abs(cc)
+    d, i = np.unravel_index(int(np.argmax(mag)), mag.shape)
+    dt = _vertex(*mag[d, i - 1 : i + 2]) if 0 < i < len(ts) - 1 else 0.0
+    da = _vertex(*mag[d - 1 : d + 2, i]) if 0 < d < len(azs) - 1 else 0.0
+    t = float(ts[i] + dt / (up * fs))
+    az = float(azs[d] + da * (azs[1] - azs[0]))
+    g = complex(cc[d, i])
+    return FittedPath(t, az, p.elevation, g)
 
 
 def _cell(fit) -> float:
@@ -332,7 +404,7 @@ def _local_dirs(az, el, width, step):
 
 
 def band_spectra_of(seg: np.ndarray, fs: float, band, nfft: int):
-    """rFFT spectra ``(F, M)`` of an ``(n, M)`` segment at the bins within ``band``, and the bins."""
+    """RFFT spectra ``(F, M)`` of an ``(n, M)`` segment at the bins within ``band``; the bins."""
     f = np.fft.rfftfreq(nfft, 1 / fs)
     bins = np.flatnonzero((f >= band[0]) & (f <= band[1]))
     X = np.fft.rfft(np.asarray(seg, dtype=float), nfft, axis=0)[bins]
@@ -398,7 +470,7 @@ def _tapered(y, i0: int, i1: int, fs: float) -> np.ndarray:
 
 
 def _origin(w: np.ndarray, noise_sd: float) -> float:
-    """The wavelet's time origin: its envelope edge (:func:`~nlosloc.audio.onset.envelope_edge`), samples."""
+    """The wavelet's time origin, samples: its envelope edge (:func:`.onset.envelope_edge`)."""
     if len(w) < 8:
         return float("nan")
     # (the window starts before the arrival: the search for the first strong lobe starts there)
@@ -470,9 +542,11 @@ def fit_multipath(
     support = wavelet_window(y, fs, noise_sd, t_ref * fs, cfg.max_wavelet, lobe=False)
     if support is None:
         return None
-    lobe = wavelet_window(y, fs, noise_sd, t_ref * fs, cfg.max_wavelet, lobe=True)
+    lobe = wavelet_window(y, fs, noise_sd, t_ref * fs, cfg.max_wavelet, lobe=True) or support
     w = _tapered(y, *lobe, fs)
     fit = _fit(X, f, bins, nfft, noise_var, mics, c, fs, w, _origin(w, noise_sd), n)
+    if not (np.isfinite(fit.w_energy) and fit.w_energy > 0):
+        return None  # no wavelet in the band (e.g. a window of zeros)
     fit.duration = (support[1] - support[0]) / fs
     fit.min_coherence = float(min_coherence)
     paths = [FittedPath(t, az, el, 0j) for t, az, el in init]
@@ -498,12 +572,13 @@ def fit_multipath(
 
 
 def _penalty(fit, cfg) -> float:
-    """Energy a path must explain (eq. 3), in the spectral units of the residual."""
+    """Energy a path must explain (eq. 3), in the spectral units of the residual.
+
+    Eq. 3 in time, (E_K - E_{K+1}) / sigma^2 > p ln(N_obs); an energy over the
+    band's bins of a one-sided spectrum is nfft / 2 times that in time.
+    """
     n_obs = 2 * len(fit.freqs) * fit.mics.shape[0]
-    # the noise's spectral energy per bin and channel: n sigma_w^2, with sigma_w^2 the
-    # in-band variance spread over the whole band
-    bin_noise = fit.n_samples * fit.noise_var * (fit.nfft / 2) / max(len(fit.freqs), 1)
-    return cfg.bic_params * np.log(n_obs) * bin_noise / 2.0
+    return cfg.bic_params * np.log(n_obs) * fit.noise_var * fit.nfft / 2.0
 
 
 def _grow(fit, paths, cfg, t_lo, t_hi, penalty) -> list[FittedPath]:
@@ -521,7 +596,9 @@ def _grow(fit, paths, cfg, t_lo, t_hi, penalty) -> list[FittedPath]:
     if "search" not in fit.cache:
         fit.cache["search"] = _steering(fit, dirs)
     while len(paths) < cfg.max_paths:
-        s, t, az, el, g = _best(fit, fit.residual, dirs, t_lo, t_hi, paths, cfg, fit.cache["search"])
+        s, t, az, el, g = _best(
+            fit, fit.residual, dirs, t_lo, t_hi, paths, cfg, fit.cache["search"]
+        )
         if not s > penalty:
             break
         fine = _local_dirs(az, el, cfg.search_step, cfg.search_step / 8)
@@ -562,7 +639,7 @@ def _drop_satellites(fit, paths, cfg) -> list[FittedPath]:
 
 
 def _drop_residues(fit, paths, cfg) -> list[FittedPath]:
-    """Drop paths that overlap a stronger one and are weaker than ``cfg.overlap_db`` relative to it."""
+    """Drop paths that overlap a stronger one and are ``cfg.overlap_db`` or more below it."""
     rel = 10 ** (cfg.overlap_db / 20)
     cell = _cell(fit)
     keep = []
@@ -570,9 +647,10 @@ def _drop_residues(fit, paths, cfg) -> list[FittedPath]:
         residue = any(
             abs(q.gain) > abs(p.gain)
             and abs(np.angle(np.exp(1j * (q.azimuth - p.azimuth)))) < cfg.overlap_direction
-            and (abs(q.time - p.time) < cell or (
-                abs(q.time - p.time) < fit.duration and abs(q.gain) * rel > abs(p.gain)
-            ))
+            and (
+                abs(q.time - p.time) < cell
+                or (abs(q.time - p.time) < fit.duration and abs(q.gain) * rel > abs(p.gain))
+            )
             for q in paths
         )
         if not residue:
@@ -606,7 +684,9 @@ def _update_wavelet(fit, paths, support: float, noise_sd: float) -> list[FittedP
     """
     if not paths:
         return paths
-    H = sum(p.gain * a for p, a in zip(paths, _atoms(fit, paths, wavelet=False), strict=True))
+    L = _tilt(fit)[:, None]
+    atoms = _atoms(fit, paths, wavelet=False)
+    H = sum((p.gain + p.tilt * L) * a for p, a in zip(paths, atoms, strict=True))
     den = (np.abs(H) ** 2).sum(axis=1)
     ok = den > 1e-12 * den.max()
     W = fit.wavelet.copy()
@@ -627,8 +707,12 @@ def _update_wavelet(fit, paths, support: float, noise_sd: float) -> list[FittedP
         2j * np.pi * fit.freqs * (half + shift - i0) / fit.fs
     )
     Wn *= np.sqrt(fit.w_energy / max(np.sum(np.abs(Wn) ** 2), 1e-300))
+    if not (np.all(np.isfinite(Wn)) and np.sum(np.abs(Wn) ** 2) > 0):
+        return paths
     fit.wavelet = Wn
-    moved = [FittedPath(p.time + shift / fit.fs, p.azimuth, p.elevation, p.gain) for p in paths]
+    moved = [
+        FittedPath(p.time + shift / fit.fs, p.azimuth, p.elevation, p.gain, p.tilt) for p in paths
+    ]
     moved, fit.residual = _solve_gains(fit, moved)
     return moved
 
@@ -637,8 +721,20 @@ def _fit(X, f, bins, nfft, noise_var, mics, c, fs, w, origin, n) -> MultipathFit
     """A fit with no path yet, of wavelet ``w`` whose time origin is sample ``origin``."""
     W = np.fft.rfft(w, nfft)[bins] * np.exp(2j * np.pi * f * origin / fs)
     return MultipathFit(
-        [], W, f, bins, nfft, X.copy(), float(noise_var), mics, float(c), float(fs), X,
-        float(np.sum(np.abs(W) ** 2)), len(w) / fs, int(n),
+        [],
+        W,
+        f,
+        bins,
+        nfft,
+        X.copy(),
+        float(noise_var),
+        mics,
+        float(c),
+        float(fs),
+        X,
+        float(np.sum(np.abs(W) ** 2)),
+        len(w) / fs,
+        int(n),
     )
 
 
@@ -648,20 +744,13 @@ def _energy(R) -> float:
 
 
 def _sweep(fit, paths, cfg: MultipathConfig, sweeps: int, which=None) -> list[FittedPath]:
-    """SAGE sweeps: each path (of ``which``) re-estimated on the data less the others, then gains jointly."""
+    """SAGE sweeps: each path (of ``which``) re-fitted on the data less the others, then gains."""
     paths = list(paths)
     for _ in range(sweeps):
         for k in range(len(paths)) if which is None else which:
             p = paths[k]
-            R = fit.residual + p.gain * _atoms(fit, [p])[0]
-            t_lo, t_hi = p.time - cfg.refine_delay, p.time + cfg.refine_delay
-            # coarse, then fine: directions a half and an eighth of the width apart
-            w = cfg.refine_width
-            s, t, az, el, g = _best(fit, R, _local_dirs(p.azimuth, p.elevation, w, w / 2), t_lo, t_hi)
-            if np.isfinite(s):
-                s, t, az, el, g = _best(fit, R, _local_dirs(az, el, w / 4, w / 8), t_lo, t_hi)
-            if np.isfinite(s):
-                paths[k] = FittedPath(t, az, el, g)
-            fit.residual = R - paths[k].gain * _atoms(fit, [paths[k]])[0]
+            R = fit.residual + _copy(fit, p)
+            paths[k] = _refine(fit, R, p, cfg)
+            fit.residual = R - _copy(fit, paths[k])
         paths, fit.residual = _solve_gains(fit, paths)
     return paths

@@ -141,6 +141,11 @@ class PathScore:
     direction_error_deg : float
         Detected minus true azimuth, map frame, degrees.
     snr_db : float
+    level_error_db : float
+        For a later path: the error of its level difference to the first arrival,
+        the diffraction loss of eq. 5 as a band mean (measured on the two arrivals'
+        spectra, true from the paths' transfer functions at the same bins), dB;
+        NaN for the first path or without true spectra.
     """
 
     click: int
@@ -153,6 +158,7 @@ class PathScore:
     dt_error_ms: float
     direction_error_deg: float
     snr_db: float
+    level_error_db: float = np.nan
 
 
 def score_paths(
@@ -167,7 +173,9 @@ def score_paths(
 
     A click is paired with the detected event whose first onset is nearest to
     its first true arrival (within ``window`` s after the emission). The first
-    detected arrival is matched to the first true path; every later one to the
+    detected arrival is matched to the first true path when within the
+    tolerances of it (an onset bias of a few tenths of a millisecond, as the
+    full-wave set's time convention gives, is within them); every later one to the
     unmatched true path of order <= ``max_order`` nearest in delay after the
     first (within ``time_tol`` s) and direction (within ``angle_tol`` rad), so a
     path counts as found only when an arrival of its own was resolved.
@@ -214,17 +222,28 @@ def score_paths(
 def _match_arrivals(
     paths, scored, arrivals, yaw, time_tol, angle_tol
 ) -> dict[int, tuple[int, Any]]:
-    """True path index -> (detected rank, arrival): the first to the first, later ones by delay."""
+    """True path index -> (detected rank, arrival): the first to the first, later ones by delay.
+
+    The first detected arrival is the first true path's only when it is within
+    the tolerances of it (onset and direction); otherwise the first path is
+    missed, and later ones are matched by their onsets against the true times.
+    """
     if not arrivals:
         return {}
-    match: dict[int, tuple[int, Any]] = {0: (0, arrivals[0])}
-    t0 = arrivals[0].onset
-    for j, a in enumerate(arrivals[1:], 1):
+    match: dict[int, tuple[int, Any]] = {}
+    a0 = arrivals[0]
+    if (
+        abs(a0.onset - paths[0].time) <= time_tol
+        and abs(wrap_angle(a0.azimuth + yaw - paths[0].azimuth)) <= angle_tol
+    ):
+        match[0] = (0, a0)
+    t0, p0 = (a0.onset, paths[0].time) if 0 in match else (0.0, 0.0)
+    for j, a in enumerate(arrivals[1:] if 0 in match else arrivals, 1 if 0 in match else 0):
         best, cost = None, np.inf
         for i in scored[1:]:
             if i in match:
                 continue
-            dt = abs((a.onset - t0) - (paths[i].time - paths[0].time))
+            dt = abs((a.onset - t0) - (paths[i].time - p0))
             da = abs(wrap_angle(a.azimuth + yaw - paths[i].azimuth))
             c = dt / time_tol + da / angle_tol
             if dt <= time_tol and da <= angle_tol and c < cost:
@@ -240,7 +259,15 @@ def _path_score(k: int, i: int, paths, match, yaw: float) -> PathScore:
     if i not in match:
         return PathScore(k, i, p.kind, p.family, False, -1, *(np.nan,) * 4)
     j, a = match[i]
-    dt = np.nan if i == 0 else 1e3 * ((a.onset - match[0][1].onset) - (p.time - paths[0].time))
+    a0 = match[0][1] if 0 in match else None
+    dt = np.nan
+    if i > 0 and a0 is not None:
+        dt = 1e3 * ((a.onset - a0.onset) - (p.time - paths[0].time))
+    level = np.nan
+    if i > 0 and a0 is not None and len(a.freqs) > 1 and np.array_equal(a.freqs, a0.freqs):
+        measured = float(np.mean(a.spectrum_db - a0.spectrum_db))
+        true = float(np.mean(p.level_db(a.freqs) - paths[0].level_db(a.freqs)))
+        level = measured - true
     return PathScore(
         k,
         i,
@@ -252,6 +279,7 @@ def _path_score(k: int, i: int, paths, match, yaw: float) -> PathScore:
         float(dt),
         float(np.degrees(wrap_angle(a.azimuth + yaw - p.azimuth))),
         float(a.snr_db),
+        level,
     )
 
 
@@ -260,7 +288,9 @@ def summarize_paths(rows) -> dict:
 
     ``rows`` are :class:`PathScore` or their dicts. Onset bias is the median
     onset error, spread its robust standard deviation (1.4826 MAD), both ms;
-    Δt and direction errors are medians of the absolute values (ms, degrees).
+    Δt, direction and level (eq. 5) errors are medians of the absolute values
+    (ms, degrees, dB), with the RMS of Δt and direction and the 90th percentile
+    of the level error beside them.
     """
     rows = [r if isinstance(r, dict) else r.__dict__ for r in rows]
     out = {}
@@ -273,6 +303,8 @@ def summarize_paths(rows) -> dict:
             on = np.array([r["onset_error_ms"] for r in ok])
             dt = np.array([r["dt_error_ms"] for r in ok if np.isfinite(r["dt_error_ms"])])
             da = np.array([r["direction_error_deg"] for r in ok])
+            lv = np.array([r.get("level_error_db", np.nan) for r in ok])
+            lv = lv[np.isfinite(lv)]
             med = float(np.median(on)) if len(on) else np.nan
             spread = float(1.4826 * np.median(np.abs(on - med))) if len(on) else np.nan
             out[("first " if first else "later ") + fam] = {
@@ -282,5 +314,9 @@ def summarize_paths(rows) -> dict:
                 "onset_spread_ms": spread,
                 "dt_error_ms": float(np.median(np.abs(dt))) if len(dt) else np.nan,
                 "direction_error_deg": float(np.median(np.abs(da))) if len(da) else np.nan,
+                "direction_rms_deg": float(np.sqrt(np.mean(da**2))) if len(da) else np.nan,
+                "dt_rms_ms": float(np.sqrt(np.mean(dt**2))) if len(dt) else np.nan,
+                "level_error_db": float(np.median(np.abs(lv))) if len(lv) else np.nan,
+                "level_p90_db": float(np.percentile(np.abs(lv), 90)) if len(lv) else np.nan,
             }
     return out

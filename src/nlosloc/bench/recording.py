@@ -37,6 +37,10 @@ class TruePath:
         Path length, m.
     order : int
         Walls and edges met on the way (0 for the direct sound).
+    spectrum : ((F,) array, (F,) array) or None
+        Frequencies (Hz) and the path's transfer magnitude there, dB re 1 at 1 m,
+        when the simulation knows it (the true levels the diffraction loss, eq. 5,
+        is scored against).
     """
 
     kind: str
@@ -44,6 +48,14 @@ class TruePath:
     azimuth: float
     length: float
     order: int = 1
+    spectrum: tuple | None = field(default=None, compare=False, repr=False)
+
+    def level_db(self, freqs) -> np.ndarray:
+        """The path's transfer magnitude at ``freqs`` (Hz), dB; NaN without a spectrum."""
+        if self.spectrum is None:
+            return np.full(np.shape(freqs), np.nan)
+        f, db = self.spectrum
+        return np.interp(freqs, f, db)
 
     @property
     def family(self) -> str:

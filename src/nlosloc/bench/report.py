@@ -17,6 +17,7 @@ def event_stages() -> tuple[str, ...]:
     return (
         "event detection",
         "beamforming",
+        "joint fit",
         "arrival extraction",
         "perception",
         "auditory likelihood",
@@ -266,7 +267,11 @@ def arrival_rows(summary: dict) -> list[tuple]:
                     _fmt(a["onset_bias_ms"], 3),
                     _fmt(a["onset_spread_ms"], 3),
                     _fmt(a["dt_error_ms"], 3),
+                    _fmt(a.get("dt_rms_ms", float("nan")), 3),
                     _fmt(a["direction_error_deg"], 1),
+                    _fmt(a.get("direction_rms_deg", float("nan")), 1),
+                    _fmt(a.get("level_error_db", float("nan")), 1),
+                    _fmt(a.get("level_p90_db", float("nan")), 1),
                 )
             )
     return rows
@@ -279,7 +284,11 @@ ARRIVAL_COLUMNS = (
     "onset bias (ms)",
     "onset spread (ms)",
     "|Δt error| median (ms)",
+    "Δt RMS (ms)",
     "|direction error| median (deg)",
+    "direction RMS (deg)",
+    "|L_d error| median (dB)",
+    "|L_d error| p90 (dB)",
 )
 
 
@@ -307,21 +316,7 @@ def variation_rows(results: list[dict], suites=("sources", "arrays")) -> tuple[t
     """
     rs = [r for r in results if r["case"]["suite"] in suites]
     methods = sorted({m for r in rs for m in r["timing"]}, key=_method_order)
-    groups: dict[tuple, list[dict]] = {}
-    for r in rs:
-        c = r["case"]
-        rate = c.get("sample_rate")
-        label = " ".join(
-            x
-            for x in (
-                c.get("source") or "clicker",
-                c.get("array") or "",
-                f"{rate / 1000:g} kHz" if rate else "",
-                "MEMS" if c.get("mems") else "",
-            )
-            if x
-        )
-        groups.setdefault((c["suite"], label), []).append(r)
+    groups = _variations(rs)
     rows = []
     for (suite, label), g in groups.items():
         cells = []
@@ -339,6 +334,40 @@ def variation_rows(results: list[dict], suites=("sources", "arrays")) -> tuple[t
         rows.append((suite, label, str(len(g)), f"{missed}/{clicks}", *cells))
     cols = ("suite", "variation", "cases", "missed clicks", *(f"{m} median (m)" for m in methods))
     return cols, rows
+
+
+def _variations(results: list[dict]) -> dict[tuple, list[dict]]:
+    """Results grouped by (suite, variation label: source, array, rate, channels)."""
+    groups: dict[tuple, list[dict]] = {}
+    for r in results:
+        c = r["case"]
+        rate = c.get("sample_rate")
+        label = " ".join(
+            x
+            for x in (
+                c.get("source") or "clicker",
+                c.get("array") or "",
+                f"{rate / 1000:g} kHz" if rate else "",
+                "MEMS" if c.get("mems") else "",
+            )
+            if x
+        )
+        groups.setdefault((c["suite"], label), []).append(r)
+    return groups
+
+
+def variation_arrival_rows(results: list[dict], suites=("sources", "arrays")) -> list[tuple]:
+    """:func:`arrival_rows` per variation of ``suites`` (per source, per array)."""
+    groups = _variations([r for r in results if r["case"]["suite"] in suites])
+    summary = {
+        "suites": {
+            f"{suite} / {label}": {
+                "arrivals": summarize_paths([a for r in g for a in r.get("arrivals", [])])
+            }
+            for (suite, label), g in groups.items()
+        }
+    }
+    return arrival_rows(summary)
 
 
 def doa_rows(summary: dict) -> list[tuple]:

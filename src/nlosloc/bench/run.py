@@ -35,6 +35,7 @@ from nlosloc.bench.report import (
     split_stages,
     summarize,
     timing_rows,
+    variation_arrival_rows,
     variation_rows,
 )
 
@@ -219,6 +220,11 @@ def tables(part: str, res) -> list:
             ("first arrivals against the true paths", ARRIVAL_COLUMNS, arrival_rows(s)),
             ("per recorded or peer-rendered session", *case_rows(res["results"])),
             ("per source and array", *variation_rows(res["results"])),
+            (
+                "arrivals per source and array",
+                ("suite / variation", *ARRIVAL_COLUMNS[1:]),
+                variation_arrival_rows(res["results"]),
+            ),
             ("time per stage over the suites", TIMING_COLUMNS, timing_rows(s)),
         ]
     if part == "speed":

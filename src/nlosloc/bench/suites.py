@@ -251,7 +251,9 @@ def event_truths(sim) -> list[EventTruth]:
             # in view, an edge far off to the side says nothing of an angle to it
             angle = (-angle if angle <= 90.0 else float("nan")) if los else angle
         true_paths = [
-            TruePath(p.kind, rec.t + p.delay(c), p.azimuth(), p.length, p.order)
+            TruePath(
+                p.kind, rec.t + p.delay(c), p.azimuth(), p.length, p.order, path_spectrum(sim, p)
+            )
             for p in paths
             if p.vertical == "none"
         ]
@@ -259,6 +261,17 @@ def event_truths(sim) -> list[EventTruth]:
             EventTruth(rec.t, float(rec.source[0]), float(rec.source[1]), los, angle, true_paths)
         )
     return out
+
+
+def path_spectrum(sim, path, nfft: int = 2048):
+    """``(freqs, dB)`` of one path's transfer function as the simulator renders it."""
+    from nlosloc.sim.propagation.render import render_paths
+
+    fs = sim.session.sample_rate
+    _, ir = render_paths([path], fs, sim.scene.speed_of_sound, sim.scene.render)
+    h = np.abs(np.fft.rfft(ir, max(nfft, len(ir))))
+    f = np.fft.rfftfreq(max(nfft, len(ir)), 1 / fs)
+    return f, 20 * np.log10(np.maximum(h, 1e-30))
 
 
 def case_recording(case: Case) -> Recording:
