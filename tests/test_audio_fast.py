@@ -186,3 +186,21 @@ def test_envelope_times_a_diffracted_copy_like_the_pulse_itself(pulse, tol_ms):
         shifts.append(le - le0)
     if kind != "clicker":
         assert max(abs(s) for s in shifts) > 0.25  # what the leading edge of |y| does
+
+
+def test_onsets_stay_within_the_window_whatever_the_signal():
+    # a near-flat step once put an onset at 1e292 s (a crossing interpolated over 1e-300)
+    from nlosloc.audio.onset import envelope_edge, leading_edge
+
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        n = int(rng.integers(16, 200))
+        y = rng.standard_normal(n) * rng.choice([1e-300, 1e-12, 1.0]) * (rng.random(n) < 0.5)
+        coarse = float(rng.uniform(0, n))
+        for pick in (leading_edge, envelope_edge):
+            for noise_sd in (0.0, 1e-6, 10.0):
+                t = pick(y, coarse, noise_sd, n)
+                assert -1.0 <= t <= n
+    # a peak below three noise deviations has no edge: the coarse pick stands
+    pulse = np.concatenate([np.zeros(10), [0.5, 1.0, 0.5], np.zeros(10)])
+    assert leading_edge(pulse, 8.0, 10.0, 10) == 8.0

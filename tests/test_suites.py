@@ -312,6 +312,22 @@ def test_a_crashing_method_is_reported_and_its_clicks_missed(monkeypatch):
     assert r["arrivals"][0]["found"]
 
 
+def test_a_crashing_front_end_is_reported_for_every_method(monkeypatch):
+    import nlosloc.observe as obs
+
+    def broken(*a, **kw):
+        raise ValueError("poses.csv: t: time 1e+292 s is outside the pose span")
+
+    monkeypatch.setattr(obs, "observe_session", broken)
+    r = run_case(Case("los", "los", 0, (3.0, 0.5)), methods=("physics", "paper"), doa=False)
+    assert {m: t["error"] for m, t in r["timing"].items()} == {
+        m: "ValueError: poses.csv: t: time 1e+292 s is outside the pose span"
+        for m in ("physics", "paper")
+    }
+    assert r["events"] == []
+    assert not any(a["found"] for a in r["arrivals"])
+
+
 def test_estimates_outside_the_room_are_counted():
     from nlosloc.bench.recording import Recording
     from nlosloc.bench.suites import _outside

@@ -361,6 +361,8 @@ def _path_arrival(fit, k: int, seg, noise_power: float, cfg: ArrivalConfig, vert
     yw = y[lo:hi]
     coarse = aic_onset(yw)
     onset = lo + envelope_edge(yw, coarse, noise_sd, fl)
+    if not lo <= onset <= hi:
+        onset = p.time * fs  # (no edge found in the window: the fitted delay)
     s0 = max(int(np.floor(lo + leading_edge(yw, coarse, noise_sd, fl))) - 4, 0)
     dw = max(int(round(cfg.direction_window * fs)), 16)
     win = x[s0 : s0 + dw]

@@ -52,13 +52,16 @@ def leading_edge(y: np.ndarray, coarse: float, noise_sd: float, span: int, frac:
         return float(coarse)
     ip = i0 + int(peaks[0])
     thr = max(frac * a[ip], 3.0 * noise_sd)
+    if a[ip] < thr:
+        return float(coarse)  # the peak is within the noise: no edge to time
     j = ip
     while j > 0 and a[j] >= thr:
         j -= 1
     if a[j] >= thr:
         return float(coarse)
-    # interpolate the crossing between samples j and j + 1
-    return float(j + (thr - a[j]) / max(a[j + 1] - a[j], 1e-300))
+    # interpolate the crossing between samples j and j + 1 (within them)
+    rise = a[j + 1] - a[j]
+    return float(j + (np.clip((thr - a[j]) / rise, 0.0, 1.0) if rise > 0 else 1.0))
 
 
 def aic_onset(y: np.ndarray) -> float:

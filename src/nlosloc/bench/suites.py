@@ -381,9 +381,15 @@ def run_case(case: Case, methods=None, doa: bool = True) -> dict:
     shared = StageTimer()
     cfg0 = LocalizeConfig()
     t = time.perf_counter()
-    observations = observe_session(session, cfg0.observe, timer=shared)
+    try:
+        observations = observe_session(session, cfg0.observe, timer=shared)
+    except Exception as crash:  # the front end or perception crashed: every method with it
+        observations, failed = None, f"{type(crash).__name__}: {crash}"
     observe_s = time.perf_counter() - t
     for method in methods:
+        if observations is None:
+            timing[method] = {"error": failed, "frames": frames}
+            continue
         timer = StageTimer()
         for stage in shared.seconds:
             timer.seconds[stage] = shared.seconds[stage]
