@@ -31,6 +31,14 @@ def turned(w, phase):
     return np.fft.irfft(W * np.exp(1j * phase), 4 * len(w))[: 2 * len(w)]
 
 
+def edge(w) -> float:
+    """Where a pulse's envelope edge lies after its first sample, s (the detector's onset)."""
+    from nlosloc.audio.onset import envelope_edge
+
+    x = np.concatenate([np.zeros(100), w / np.abs(w).max(), np.zeros(100)])
+    return (envelope_edge(x, 90.0, 1e-6, len(w)) - 100) / FS
+
+
 def fit(mics, x, band, noise, init, **kw):
     nv = noise**2 * 2 * (band[1] - band[0]) / FS  # in-band variance of white noise
     return fit_multipath(x, FS, mics, C, band, nv, init, init[0][0], MultipathConfig(**kw))
@@ -68,7 +76,7 @@ def test_separate_arrivals_are_timed_scaled_and_counted(kind):
     band = (300.0, 3000.0) if kind != "clicker" else (300.0, 8000.0)
     truth = [(0.008, 0.3, 1.0), (0.0125, 1.3, 10 ** (3 / 20)), (0.016, -2.0, 0.5)]
     x = mixture(mics, [(t, az, g * p) for t, az, g in truth], noise=0.03)
-    out = fit(mics, x, band, 0.03, [(0.008, 0.3, 0.0)]).paths
+    out = fit(mics, x, band, 0.03, [(0.008 + edge(p), 0.3, 0.0)]).paths
     assert len(out) == 3
     for q, (t, az, g) in zip(out, truth, strict=True):
         assert abs((q.time - out[0].time) - (t - truth[0][0])) < 0.03e-3
@@ -84,7 +92,7 @@ def test_a_small_square_resolves_two_arrivals_within_three_degrees():
     errs = []
     for seed in range(4):
         x = mixture(mics, [(t, az, g * p) for t, az, g in truth], noise=0.01, seed=seed)
-        out = fit(mics, x, (300.0, 4000.0), 0.01, [(0.008, 0.5, 0.0)]).paths
+        out = fit(mics, x, (300.0, 4000.0), 0.01, [(0.008 + edge(p), 0.5, 0.0)]).paths
         assert len(out) == 2
         errs += [
             np.degrees(np.angle(np.exp(1j * (q.azimuth - az))))
@@ -107,5 +115,5 @@ def test_the_information_criterion_adds_nothing_to_noise():
     mics = ring(8, 0.1, height=0.0)
     p = ricker_pulse(FS, 1000.0)
     x = mixture(mics, [(0.008, 1.0, 0.3 * p)], noise=0.03)
-    out = fit(mics, x, (300.0, 3000.0), 0.03, [(0.008, 1.0, 0.0)]).paths
+    out = fit(mics, x, (300.0, 3000.0), 0.03, [(0.008 + edge(p), 1.0, 0.0)]).paths
     assert len(out) == 1

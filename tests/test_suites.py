@@ -250,6 +250,8 @@ def test_paths_are_scored_against_the_arrivals_resolved():
         {
             "n": 2,
             "found": 1,
+            "n_within_10db": 2,
+            "found_within_10db": 1,
             "onset_bias_ms": 0.2,
             "onset_spread_ms": 0.0,
             "dt_error_ms": 0.1,
@@ -287,6 +289,9 @@ def test_the_level_difference_is_scored_against_the_paths_spectra():
     an = SimpleNamespace(t=1.0101, pose=np.zeros(3), arrivals=arrivals)
     rows = score_paths(truth, [an])
     assert rows[1].level_error_db == pytest.approx(2.0)
+    # without a band the true level is not known; with one it is the paths' difference
+    an.band = (500.0, 2000.0)
+    assert score_paths(truth, [an])[1].true_level_db == pytest.approx(7.0)
 
 
 def test_a_crashing_method_is_reported_and_its_clicks_missed(monkeypatch):

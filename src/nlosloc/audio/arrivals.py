@@ -355,14 +355,16 @@ def _path_arrival(fit, k: int, seg, noise_power: float, cfg: ArrivalConfig, vert
     # timed as the detector times an arrival, on its own beam: the same feature for every
     # path whatever its shape (the fitted delay aligns a diffraction's centroid instead)
     fl = int(round(cfg.frame * fs))
-    lo, hi = max(i - int(1.5 * fl), 0), min(i + fl + fl // 2, len(y))
+    ms = int(round(1e-3 * fs))
+    lo, hi = max(i - ms, 0), min(i + fl + ms, len(y))
     if hi - lo < 16:
         return None
     yw = y[lo:hi]
-    coarse = aic_onset(yw)
+    # the fitted delay is near the edge already: the search starts a quarter ms before it
+    coarse = float(max(p.time * fs - 0.25 * ms - lo, 0.0))
     onset = lo + envelope_edge(yw, coarse, noise_sd, fl)
-    if not lo <= onset <= hi:
-        onset = p.time * fs  # (no edge found in the window: the fitted delay)
+    if abs(onset - p.time * fs) > 0.5 * ms:
+        onset = p.time * fs  # (no edge of its own near the fitted delay: the delay)
     s0 = max(int(np.floor(lo + leading_edge(yw, coarse, noise_sd, fl))) - 4, 0)
     dw = max(int(round(cfg.direction_window * fs)), 16)
     win = x[s0 : s0 + dw]

@@ -47,7 +47,9 @@ class MultipathConfig:
     satellite_direction : float
         Before the wavelet is re-estimated, a path this close in direction to a
         stronger one, within the wavelet's length, is taken as a lobe of the
-        wavelet that the first window missed (about the directions' error).
+        wavelet that the first window missed (about the directions' error) ...
+    satellite_db : float
+        ... if it is at least this much weaker (dB).
     max_wavelet : float
         An event whose reference beam does not decay within this is not impulsive
         (a voice, a tone) and is not fitted.
@@ -63,8 +65,9 @@ class MultipathConfig:
     bic_params: int = 6
     overlap_direction: float = np.deg2rad(10.0)
     overlap_db: float = -12.0
-    alternations: int = 3
+    alternations: int = 2
     satellite_direction: float = np.deg2rad(1.5)
+    satellite_db: float = -3.0
     dynamic_range_db: float = 25.0
     max_wavelet: float = 0.008
 
@@ -73,6 +76,7 @@ class MultipathConfig:
         require_positive(self, "refine_width", "refine_delay", "bic_params", "overlap_direction")
         require_positive(self, "alternations", "max_wavelet", "satellite_direction")
         require_positive(self, "dynamic_range_db")
+        require_finite(self, "overlap_db", "satellite_db")
 
 
 @dataclass(frozen=True)

@@ -65,9 +65,9 @@ class FittedPath:
         Complex amplitude relative to the wavelet.
     tilt : complex
         Coefficient of the wavelet's tilted copy W(f) ln(f / f_c) (f_c the band's
-        geometric centre): a spectral slope such as an edge's f^(-1/2), to first
-        order, so that a diffraction fitted with a reflection's wavelet leaves no
-        satellite copy beside it.
+        geometric centre), ``gain`` times a real slope: a spectral slope such as
+        an edge's f^(-1/2), to first order, so that a diffraction fitted with a
+        reflection's wavelet leaves no satellite copy beside it.
     """
 
     time: float
@@ -105,9 +105,12 @@ class MultipathFit:
     w_energy : float
         sum_f |W(f)|^2.
     duration : float
-        The wavelet's length, s.
+        The length of the wavelet's first envelope lobe, s.
     n_samples : int
         Length of the segment fitted.
+    support : float
+        Where the reference beam's envelope stays above a twentieth of its peak, s
+        (the wavelet with every lobe; its re-estimates are limited to it).
     min_coherence : float
         SRP-PHAT a new path must reach (see :func:`_grow`).
     """
@@ -126,6 +129,7 @@ class MultipathFit:
     w_energy: float
     duration: float
     n_samples: int
+    support: float = 0.0
     min_coherence: float = 0.0
     cache: dict = field(default_factory=dict, repr=False)
 
@@ -186,13 +190,24 @@ def _steer(fit, az, el) -> np.ndarray:
 
 
 def _atoms(fit, paths, wavelet: bool = True) -> list[np.ndarray]:
-    """Unit-gain copies ``(F, M)`` of paths (eq. 1 with g = 1; without W unless ``wavelet``)."""
-    f = fit.freqs
-    w = fit.wavelet if wavelet else 1.0
-    return [
-        (w * np.exp(-2j * np.pi * f * p.time))[:, None] * _steer(fit, p.azimuth, p.elevation)
-        for p in paths
-    ]
+    """Unit-gain copies ``(F, M)`` of paths (eq. 1 with g = 1; without W unless ``wavelet``).
+
+    The delay-and-direction factors are kept in ``fit.cache`` (the sweeps and the
+    criterion's trials come back to the same paths).
+    """
+    cache = fit.cache.setdefault("atoms", {})
+    out = []
+    for p in paths:
+        key = (float(p.time), float(p.azimuth), float(p.elevation))
+        a = cache.get(key)
+        if a is None:
+            delay = np.exp(-2j * np.pi * fit.freqs * p.time)
+            a = delay[:, None] * _steer(fit, p.azimuth, p.elevation)
+            if len(cache) > 512:
+                cache.clear()
+            cache[key] = a
+        out.append(fit.wavelet[:, None] * a if wavelet else a)
+    return out
 
 
 def _tilt(fit) -> np.ndarray:
@@ -220,6 +235,10 @@ def _solve_gains(fit, paths) -> tuple[list[FittedPath], np.ndarray]:
     rhs = A.conj().T @ x
     reg = 1e-9 * np.trace(gram).real / len(cols)
     g = np.linalg.solve(gram + reg * np.eye(len(cols)), rhs)
+    # the tilt is a slope of the magnitude, h = g beta with beta real: its part in
+    # quadrature with g would be a phase slope, which a delay already has
+    beta = (g[1::2] / np.where(g[::2] != 0, g[::2], 1.0)).real
+    g[1::2] = g[::2] * beta
     res = (x - A @ g).reshape(fit.data.shape)
     out = [
         FittedPath(p.time, p.azimuth, p.elevation, complex(g[2 * k]), complex(g[2 * k + 1]))
@@ -345,10 +364,11 @@ def _overlap_mask(fit, cc, i0, dirs, paths, cfg) -> np.ndarray:
     for p in paths:
         near_t = np.abs(t - p.time) < fit.duration
         dd = np.abs(np.angle(np.exp(1j * (dirs[:, 0] - p.azimuth))))
-        near_d = (dd < cfg.overlap_direction) & (
-            np.abs(dirs[:, 1] - p.elevation) < cfg.overlap_direction
-        )
-        zone = near_d[:, None] & near_t[None, :]
+        level = np.abs(dirs[:, 1] - p.elevation) < cfg.overlap_direction
+        near_d = (dd < cfg.overlap_direction) & level
+        # (a centre-symmetric array hears a wave from u and its time reverse from -u alike)
+        mirror = (np.pi - dd < cfg.overlap_direction) & level
+        zone = (near_d | mirror)[:, None] & near_t[None, :]
         same = near_d[:, None] & (np.abs(t - p.time) < cell)[None, :]
         ok &= ~(zone & (mag < rel * abs(p.gain))) & ~same
     return ok
@@ -547,7 +567,10 @@ def fit_multipath(
     fit = _fit(X, f, bins, nfft, noise_var, mics, c, fs, w, _origin(w, noise_sd), n)
     if not (np.isfinite(fit.w_energy) and fit.w_energy > 0):
         return None  # no wavelet in the band (e.g. a window of zeros)
-    fit.duration = (support[1] - support[0]) / fs
+    # (the wavelet's own length: the overlap and satellite rules work within it, and its
+    # re-estimates reach as far again either side)
+    fit.duration = (lobe[1] - lobe[0]) / fs
+    fit.support = (support[1] - support[0]) / fs
     fit.min_coherence = float(min_coherence)
     paths = [FittedPath(t, az, el, 0j) for t, az, el in init]
     t_lo, t_hi = max(t_first - 1e-3, 0.0), min(t_first + cfg.span, n / fs)
@@ -559,7 +582,7 @@ def fit_multipath(
         # a copy of a path from its own direction, within the wavelet's length of it, is
         # the part of the wavelet the first window missed (a second lobe): it goes back in
         paths = _drop_satellites(fit, paths, cfg)
-        paths = _update_wavelet(fit, paths, fit.duration, noise_sd)
+        paths = _update_wavelet(fit, paths, fit.support, noise_sd)
         paths = _prune(fit, _sweep(fit, paths, cfg, 1), penalty)
     paths = _grow(fit, paths, cfg, t_lo, t_hi, penalty)
     paths = _drop_residues(fit, _prune(fit, paths, penalty), cfg)
@@ -620,13 +643,17 @@ def _grow(fit, paths, cfg, t_lo, t_hi, penalty) -> list[FittedPath]:
 
 
 def _drop_satellites(fit, paths, cfg) -> list[FittedPath]:
-    """Drop paths within the wavelet's length and ``cfg.satellite_direction`` of a stronger one."""
+    """Drop paths within the wavelet's support and ``cfg.satellite_direction`` of a stronger one.
+
+    (``cfg.satellite_db`` weaker at least: a lobe the first window missed is weaker
+    than the one it kept; the re-estimated wavelet, over the support, takes it back.)
+    """
     keep = [
         p
         for p in paths
         if not any(
-            abs(q.gain) > abs(p.gain)
-            and abs(q.time - p.time) < fit.duration
+            abs(p.gain) < abs(q.gain) * 10 ** (cfg.satellite_db / 20)
+            and abs(q.time - p.time) < fit.support
             and abs(np.angle(np.exp(1j * (q.azimuth - p.azimuth)))) < cfg.satellite_direction
             and abs(q.elevation - p.elevation) < cfg.satellite_direction
             for q in paths
@@ -639,20 +666,27 @@ def _drop_satellites(fit, paths, cfg) -> list[FittedPath]:
 
 
 def _drop_residues(fit, paths, cfg) -> list[FittedPath]:
-    """Drop paths that overlap a stronger one and are ``cfg.overlap_db`` or more below it."""
+    """Drop paths that overlap a stronger one and are ``cfg.overlap_db`` or more below it.
+
+    Overlap: within the wavelet's length, from its direction or the opposite one
+    (the ghost of a centre-symmetric array); within the resolution cell from its
+    direction, whatever the level.
+    """
     rel = 10 ** (cfg.overlap_db / 20)
     cell = _cell(fit)
     keep = []
     for p in paths:
-        residue = any(
-            abs(q.gain) > abs(p.gain)
-            and abs(np.angle(np.exp(1j * (q.azimuth - p.azimuth)))) < cfg.overlap_direction
-            and (
-                abs(q.time - p.time) < cell
-                or (abs(q.time - p.time) < fit.duration and abs(q.gain) * rel > abs(p.gain))
-            )
-            for q in paths
-        )
+        residue = False
+        for q in paths:
+            if not abs(q.gain) > abs(p.gain):
+                continue
+            dd = abs(np.angle(np.exp(1j * (q.azimuth - p.azimuth))))
+            dt = abs(q.time - p.time)
+            weak = abs(q.gain) * rel > abs(p.gain)
+            if dd < cfg.overlap_direction and (dt < cell or (dt < fit.duration and weak)):
+                residue = True
+            if np.pi - dd < cfg.overlap_direction and dt < fit.duration and weak:
+                residue = True
         if not residue:
             keep.append(p)
     if len(keep) == len(paths):
@@ -677,30 +711,49 @@ def _update_wavelet(fit, paths, support: float, noise_sd: float) -> list[FittedP
     """The wavelet that best explains the data given the paths, time-limited; paths re-timed.
 
     Per bin, eq. 1 is linear in W(f): W = sum_m conj(H_m) X_m / sum_m |H_m|^2
-    with H_m(f) = sum_k g_k exp(-j 2 pi f (t_k - a_m(u_k))). The result is
+    with H_m(f) = sum_k g_k exp(-j 2 pi f (t_k - a_m(u_k))), over the paths
+    that have no other within ``support`` of them and are at least half as strong
+    as the strongest (the rest's copies taken out of X first; none such, no
+    update). The result is
     limited to ``support`` s around its time origin, its energy kept, its
-    origin moved to its own envelope edge (every path's time moves with it),
-    and the gains solved again.
+    origin put where it best matches the previous wavelet (every path's time
+    moves with it),
+    and the gains solved again; kept only if the residual shrinks.
     """
-    if not paths:
+    # only copies that stand alone tell the wavelet (two within a support of each other
+    # are as well a different wavelet and different paths); the others are taken out
+    top = max(abs(p.gain) for p in paths)
+    clean = [
+        p
+        for p in paths
+        if not any(q is not p and abs(q.time - p.time) < support for q in paths)
+        and abs(p.gain) >= 0.5 * top  # (and strong: a weak copy tells mostly noise)
+    ]
+    if not clean:
         return paths
     L = _tilt(fit)[:, None]
-    atoms = _atoms(fit, paths, wavelet=False)
-    H = sum((p.gain + p.tilt * L) * a for p, a in zip(paths, atoms, strict=True))
+    data = fit.data - sum((_copy(fit, p) for p in paths if p not in clean), 0.0)
+    atoms = _atoms(fit, clean, wavelet=False)
+    H = sum((p.gain + p.tilt * L) * a for p, a in zip(clean, atoms, strict=True))
     den = (np.abs(H) ** 2).sum(axis=1)
     ok = den > 1e-12 * den.max()
     W = fit.wavelet.copy()
-    W[ok] = (np.conj(H[ok]) * fit.data[ok]).sum(axis=1) / den[ok]
+    W[ok] = (np.conj(H[ok]) * data[ok]).sum(axis=1) / den[ok]
     # back to time (origin at sample nfft / 2), limited to [-pre, support - pre]
     half = fit.nfft // 2
     y = _irfft_band(W * np.exp(-2j * np.pi * fit.freqs * half / fit.fs), fit.bins, fit.nfft)
-    # (a turned copy's tails reach beyond its envelope: a support as long again either side)
-    span = int(round(support * fit.fs))
-    i0 = max(half - span, 0)
-    i1 = min(half + 2 * span, fit.nfft)
+    # (a turned copy's tails reach beyond its envelope: a lobe's length more either side)
+    lobe = int(round(fit.duration * fit.fs))
+    i0 = max(half - lobe, 0)
+    i1 = min(half + int(round(support * fit.fs)) + lobe, fit.nfft)
     w = _tapered(y, i0, i1, fit.fs)
-    shift = _origin(w, noise_sd) + i0 - half  # the new origin, samples after the old one
-    if not np.isfinite(shift) or not len(w):
+    if len(w) < 8:
+        return paths
+    # the new origin, samples after the old: where the new wavelet best matches the old
+    # (its own envelope edge would move with whatever noise the estimate holds)
+    Wt = np.fft.rfft(w, fit.nfft)[fit.bins] * np.exp(2j * np.pi * fit.freqs * (half - i0) / fit.fs)
+    shift = _lag(fit, fit.wavelet, Wt, lobe)
+    if not np.isfinite(shift):
         return paths
     # w[0] is (i0 - half - shift) samples after the new origin: advance it by as much
     Wn = np.fft.rfft(w, fit.nfft)[fit.bins] * np.exp(
@@ -709,12 +762,29 @@ def _update_wavelet(fit, paths, support: float, noise_sd: float) -> list[FittedP
     Wn *= np.sqrt(fit.w_energy / max(np.sum(np.abs(Wn) ** 2), 1e-300))
     if not (np.all(np.isfinite(Wn)) and np.sum(np.abs(Wn) ** 2) > 0):
         return paths
+    old, before = fit.wavelet, fit.residual
     fit.wavelet = Wn
     moved = [
         FittedPath(p.time + shift / fit.fs, p.azimuth, p.elevation, p.gain, p.tilt) for p in paths
     ]
-    moved, fit.residual = _solve_gains(fit, moved)
+    moved, res = _solve_gains(fit, moved)
+    if not _energy(res) < _energy(before):
+        fit.wavelet = old  # (an update that explains less is no update)
+        return paths
+    fit.residual = res
     return moved
+
+
+def _lag(fit, A: np.ndarray, B: np.ndarray, reach: int) -> float:
+    """Delay of ``B`` after ``A`` (spectra on the band's bins) within +-``reach`` samples.
+
+    The peak of |sum_f conj(A) B e^{j 2 pi f tau}|, refined by a parabola; fractional samples.
+    """
+    taus = np.arange(-reach, reach + 1)
+    c = np.abs((np.conj(A) * B) @ np.exp(2j * np.pi * np.outer(fit.freqs, taus) / fit.fs))
+    i = int(np.argmax(c))
+    off = _vertex(*c[i - 1 : i + 2]) if 0 < i < len(c) - 1 else 0.0
+    return float(taus[i] + off)
 
 
 def _fit(X, f, bins, nfft, noise_var, mics, c, fs, w, origin, n) -> MultipathFit:

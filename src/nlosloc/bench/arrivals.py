@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
@@ -141,6 +142,9 @@ class PathScore:
     direction_error_deg : float
         Detected minus true azimuth, map frame, degrees.
     snr_db : float
+    true_level_db : float
+        For a later path: its true level over the first path's, band mean, dB
+        (NaN without true spectra); the front end should find those within 10 dB.
     level_error_db : float
         For a later path: the error of its level difference to the first arrival,
         the diffraction loss of eq. 5 as a band mean (measured on the two arrivals'
@@ -159,6 +163,7 @@ class PathScore:
     direction_error_deg: float
     snr_db: float
     level_error_db: float = np.nan
+    true_level_db: float = np.nan
 
 
 def score_paths(
@@ -208,15 +213,24 @@ def score_paths(
         ]
         scored = [0] + [i for i, p in enumerate(paths[1:], 1) if p.order <= max_order]
         match: dict[int, tuple[int, Any]] = {}
-        yaw = 0.0
+        yaw, band = 0.0, None
         if cand:
             i_an, an = min(cand, key=lambda x: abs(x[1].t - paths[0].time))
             used.add(i_an)
-            yaw = float(an.pose[2])
+            yaw, band = float(an.pose[2]), getattr(an, "band", None)
             match = _match_arrivals(paths, scored, an.arrivals, yaw, time_tol, angle_tol)
         for i in scored:
-            out.append(_path_score(k, i, paths, match, yaw))
+            row = _path_score(k, i, paths, match, yaw)
+            out.append(dataclasses.replace(row, true_level_db=_relative_level(paths, i, band)))
     return out
+
+
+def _relative_level(paths, i: int, band) -> float:
+    """True level of path ``i`` over the first path's, band mean, dB (NaN when unknown)."""
+    if band is None or i == 0:
+        return np.nan
+    f = np.linspace(band[0], band[1], 64)
+    return float(np.mean(paths[i].level_db(f) - paths[0].level_db(f)))
 
 
 def _match_arrivals(
@@ -300,6 +314,8 @@ def summarize_paths(rows) -> dict:
             if not g:
                 continue
             ok = [r for r in g if r["found"]]
+            # the paths within 10 dB of the first (all, where the levels are not known)
+            strong = [r for r in g if not r.get("true_level_db", np.nan) < -10.0]
             on = np.array([r["onset_error_ms"] for r in ok])
             dt = np.array([r["dt_error_ms"] for r in ok if np.isfinite(r["dt_error_ms"])])
             da = np.array([r["direction_error_deg"] for r in ok])
@@ -310,6 +326,8 @@ def summarize_paths(rows) -> dict:
             out[("first " if first else "later ") + fam] = {
                 "n": len(g),
                 "found": len(ok),
+                "n_within_10db": len(strong),
+                "found_within_10db": sum(r["found"] for r in strong),
                 "onset_bias_ms": med,
                 "onset_spread_ms": spread,
                 "dt_error_ms": float(np.median(np.abs(dt))) if len(dt) else np.nan,
