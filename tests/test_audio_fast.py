@@ -102,7 +102,7 @@ def test_local_peaks_match_the_loop(rng):
 
 
 def _leading_edge_loop(y, coarse, noise_sd, span, frac=0.25):
-    """The original per-sample search for the first strong peak."""
+    """The per-sample search for the first strong peak (a peak within the noise: no edge)."""
     a = np.abs(np.asarray(y, dtype=float))
     i0 = max(int(np.floor(coarse)) - 4, 1)
     i1 = min(int(np.ceil(coarse)) + span, len(a) - 1)
@@ -115,12 +115,14 @@ def _leading_edge_loop(y, coarse, noise_sd, span, frac=0.25):
     if not peaks:
         return float(coarse)
     thr = max(frac * a[peaks[0]], 3.0 * noise_sd)
+    if a[peaks[0]] < thr:
+        return float(coarse)  # a peak within the noise has no edge
     j = peaks[0]
     while j > 0 and a[j] >= thr:
         j -= 1
     if a[j] >= thr:
         return float(coarse)
-    return float(j + (thr - a[j]) / max(a[j + 1] - a[j], 1e-300))
+    return float(j + (thr - a[j]) / (a[j + 1] - a[j]))
 
 
 def test_leading_edge_matches_the_loop(rng):
