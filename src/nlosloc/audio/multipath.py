@@ -439,7 +439,9 @@ def analytic_envelope(y: np.ndarray) -> np.ndarray:
     return np.abs(hilbert(np.concatenate([np.zeros(n), y, np.zeros(n)])))[n : 2 * n]
 
 
-def wavelet_window(y, fs: float, noise_sd: float, onset: float, max_len: float, lobe: bool):
+def wavelet_window(
+    y, fs: float, noise_sd: float, onset: float, max_len: float, lobe: bool
+) -> tuple[int, int] | None:
     """Samples ``(i0, i1)`` of the beam ``y`` that hold the wavelet of the arrival at ``onset``.
 
     Around the envelope's first strong peak after the onset (the first local
@@ -563,7 +565,7 @@ def fit_multipath(
     if support is None:
         return None
     lobe = wavelet_window(y, fs, noise_sd, t_ref * fs, cfg.max_wavelet, lobe=True) or support
-    w = _tapered(y, *lobe, fs)
+    w = _tapered(y, lobe[0], lobe[1], fs)
     fit = _fit(X, f, bins, nfft, noise_var, mics, c, fs, w, _origin(w, noise_sd), n)
     if not (np.isfinite(fit.w_energy) and fit.w_energy > 0):
         return None  # no wavelet in the band (e.g. a window of zeros)
