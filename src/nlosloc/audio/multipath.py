@@ -231,15 +231,17 @@ def _solve_gains(fit, paths) -> tuple[list[FittedPath], np.ndarray]:
         cols += [a.ravel(), (a * L).ravel()]
     A = np.stack(cols, axis=1)  # (F M, 2 K)
     x = fit.data.ravel()
-    gram = A.conj().T @ A
-    rhs = A.conj().T @ x
+    # (einsum, not BLAS: the same sums in the same order whatever the BLAS threads, so a
+    # case gives the same figures in any process)
+    gram = np.einsum("ik,il->kl", A.conj(), A)
+    rhs = np.einsum("ik,i->k", A.conj(), x)
     reg = 1e-9 * np.trace(gram).real / len(cols)
     g = np.linalg.solve(gram + reg * np.eye(len(cols)), rhs)
     # the tilt is a slope of the magnitude, h = g beta with beta real: its part in
     # quadrature with g would be a phase slope, which a delay already has
     beta = (g[1::2] / np.where(g[::2] != 0, g[::2], 1.0)).real
     g[1::2] = g[::2] * beta
-    res = (x - A @ g).reshape(fit.data.shape)
+    res = (x - np.einsum("ik,k->i", A, g)).reshape(fit.data.shape)
     out = [
         FittedPath(p.time, p.azimuth, p.elevation, complex(g[2 * k]), complex(g[2 * k + 1]))
         for k, p in enumerate(paths)
@@ -279,7 +281,7 @@ def _correlations(fit, R, dirs, t_lo, t_hi, steer=None):
         key = ("delays", i1 - i0)
         if key not in fit.cache:
             fit.cache[key] = np.exp(2j * np.pi * fit.freqs[:, None] * np.arange(i1 - i0) / fs)
-        cc = (b * np.exp(2j * np.pi * fit.freqs * i0 / fs)) @ fit.cache[key]
+        cc = np.einsum("df,ft->dt", b * np.exp(2j * np.pi * fit.freqs * i0 / fs), fit.cache[key])
     else:
         full = np.zeros((len(dirs), fit.nfft), dtype=complex)
         full[:, fit.bins] = b
@@ -393,7 +395,7 @@ def _refine(fit, R, p: FittedPath, cfg) -> FittedPath:
     if key not in fit.cache:
         fit.cache[key] = np.exp(2j * np.pi * fit.freqs[:, None] * np.arange(nt) / (up * fs))
     w = np.conj(fit.wavelet) * np.exp(2j * np.pi * fit.freqs * tau0) / fit.w_energy
-    q = (w[:, None] * R).T @ fit.cache[key]  # (M, nt): q_m(tau0 + j / (up fs))
+    q = np.einsum("fm,ft->mt", w[:, None] * R, fit.cache[key])  # q_m(tau0 + j / (up fs))
     azs = p.azimuth + np.arange(-cfg.refine_width, cfg.refine_width + 1e-12, cfg.refine_width / 8)
     adv = plane_wave_advance(fit.mics, fit.c, azs, p.elevation)  # (D, M)
     ts = p.time + np.arange(-cfg.refine_delay, cfg.refine_delay + 1e-12, 1 / (up * fs))
@@ -783,7 +785,11 @@ def _lag(fit, A: np.ndarray, B: np.ndarray, reach: int) -> float:
     The peak of |sum_f conj(A) B e^{j 2 pi f tau}|, refined by a parabola; fractional samples.
     """
     taus = np.arange(-reach, reach + 1)
-    c = np.abs((np.conj(A) * B) @ np.exp(2j * np.pi * np.outer(fit.freqs, taus) / fit.fs))
+    c = np.abs(
+        np.einsum(
+            "f,ft->t", np.conj(A) * B, np.exp(2j * np.pi * np.outer(fit.freqs, taus) / fit.fs)
+        )
+    )
     i = int(np.argmax(c))
     off = _vertex(*c[i - 1 : i + 2]) if 0 < i < len(c) - 1 else 0.0
     return float(taus[i] + off)
