@@ -36,6 +36,7 @@ from nlosloc.audio.beamform import (
 from nlosloc.audio.config import ArrivalConfig, coherence_floor
 from nlosloc.audio.dirmap import NoiseReference, direction_map, srp_map
 from nlosloc.audio.onset import aic_onset, envelope_edge, leading_edge
+from nlosloc.audio.spectra import arrival_spectrum
 from nlosloc.audio.steering import (
     all_bins_steering,
     beam,
@@ -378,15 +379,9 @@ def _path_arrival(fit, k: int, seg, noise_power: float, cfg: ArrivalConfig, vert
         max(float(band_spectra(win.T, fs, (fit.freqs[0], fit.freqs[-1]))[2]), 1e-300)
         / max(noise_power, 1e-300)
     )
-    sw = min(int(round(cfg.spectrum_window * fs)), len(yb))
-    taper = np.ones(sw)
-    q = max(sw // 4, 1)
-    taper[-q:] = np.hanning(2 * q)[q:]
-    nfft = 1024
-    spec = np.abs(np.fft.rfft(yb[:sw] * taper, nfft))
-    freqs = np.fft.rfftfreq(nfft, 1 / fs)
-    band = (fit.freqs[0], fit.freqs[-1])
-    sel = (freqs >= band[0]) & (freqs <= band[1])
+    freqs, spectrum_db = arrival_spectrum(
+        yb, fs, (fit.freqs[0], fit.freqs[-1]), int(round(cfg.spectrum_window * fs))
+    )
     return Arrival(
         onset=float(onset / fs),
         azimuth=float(np.angle(np.exp(1j * p.azimuth))),
@@ -394,8 +389,8 @@ def _path_arrival(fit, k: int, seg, noise_power: float, cfg: ArrivalConfig, vert
         coherence=coh,
         peak=peak,
         snr_db=float(snr),
-        freqs=freqs[sel],
-        spectrum_db=20 * np.log10(np.maximum(spec[sel], 1e-30)),
+        freqs=freqs,
+        spectrum_db=spectrum_db,
         vertical=bool(vertical and abs(p.elevation) > cfg.max_elevation),
     )
 
@@ -498,14 +493,7 @@ def _measure(
     )
     peak = float(np.max(np.abs(yb[:dw]))) if len(yb) else 0.0
     snr = 10 * np.log10(max(float(band_spectra(win.T, fs, band)[2]), 1e-300) / noise)
-    sw = min(int(round(cfg.spectrum_window * fs)), len(yb))
-    taper = np.ones(sw)
-    q = max(sw // 4, 1)
-    taper[-q:] = np.hanning(2 * q)[q:]
-    nfft = 1024
-    spec = np.abs(np.fft.rfft(yb[:sw] * taper, nfft))
-    freqs = np.fft.rfftfreq(nfft, 1 / fs)
-    sel = (freqs >= band[0]) & (freqs <= band[1])
+    freqs, spectrum_db = arrival_spectrum(yb, fs, band, int(round(cfg.spectrum_window * fs)))
     return Arrival(
         onset=onset / fs,
         azimuth=float(np.angle(np.exp(1j * az1))),
@@ -513,7 +501,7 @@ def _measure(
         coherence=coh,
         peak=peak,
         snr_db=float(snr),
-        freqs=freqs[sel],
-        spectrum_db=20 * np.log10(np.maximum(spec[sel], 1e-30)),
+        freqs=freqs,
+        spectrum_db=spectrum_db,
         vertical=vertical,
     )

@@ -37,3 +37,20 @@ def diffraction_loss(diffracted, reflected, spreading_db: float = 0.0, mean: boo
     diff = (reflected.spectrum_db + spreading_db) - diffracted.spectrum_db
     integral = float(np.trapezoid(diff, f))
     return integral / float(f[-1] - f[0]) if mean else integral
+
+
+def arrival_spectrum(y: np.ndarray, fs: float, band, length: int, nfft: int = 1024):
+    """Magnitude spectrum of an arrival's beam over its first ``length`` samples, in the band.
+
+    The window's last quarter is a half Hann taper (its start is the arrival's
+    onset, which must not be faded). Returns ``(freqs, spectrum_db)``: Hz and
+    dB of the ``nfft``-point FFT's bins within ``band``.
+    """
+    sw = min(int(length), len(y))
+    taper = np.ones(sw)
+    q = max(sw // 4, 1)
+    taper[-q:] = np.hanning(2 * q)[q:]
+    spec = np.abs(np.fft.rfft(np.asarray(y[:sw], dtype=float) * taper, nfft))
+    freqs = np.fft.rfftfreq(nfft, 1 / fs)
+    sel = (freqs >= band[0]) & (freqs <= band[1])
+    return freqs[sel], 20 * np.log10(np.maximum(spec[sel], 1e-30))
