@@ -383,19 +383,22 @@ def _refine(fit, R, p: FittedPath, cfg) -> FittedPath:
     ``p.azimuth +- cfg.refine_width``, from per-channel matched filters:
     c(t, u) = mean_m q_m(t - a_m(u)) with q_m(t) = sum_f conj(W) R_m e^{j 2 pi f t} / sum|W|^2,
     each computed once on a delay grid ``up`` times finer than the samples
-    (64 points per period of the band's top) and read by linear interpolation.
+    (64 points per period of the band's top, 2-8 times the sample rate) and read
+    by linear interpolation.
     The peak is refined by parabolas in delay and azimuth.
     """
     fs = fit.fs
-    up = max(int(np.ceil(64 * float(fit.freqs[-1]) / fs)), 2)
+    up = int(np.clip(np.ceil(64 * float(fit.freqs[-1]) / fs), 2, 8))
     reach = float(np.max(np.linalg.norm(fit.mics, axis=1))) / fit.c
     tau0 = p.time - cfg.refine_delay - reach - 2 / fs
     nt = int(np.ceil(2 * (cfg.refine_delay + reach + 2 / fs) * up * fs)) + 2
-    key = ("fine", nt, up)
-    if key not in fit.cache:
-        fit.cache[key] = np.exp(2j * np.pi * fit.freqs[:, None] * np.arange(nt) / (up * fs))
     w = np.conj(fit.wavelet) * np.exp(2j * np.pi * fit.freqs * tau0) / fit.w_energy
-    q = np.einsum("fm,ft->mt", w[:, None] * R, fit.cache[key])  # q_m(tau0 + j / (up fs))
+    # q_m(tau0 + j / (up fs)), (M, nt): an inverse FFT ``up`` times longer than the bins'
+    # (exact at the grid's delays; and an FFT, unlike BLAS, sums alike in any process)
+    full = np.zeros((up * fit.nfft, R.shape[1]), dtype=complex)
+    full[fit.bins] = w[:, None] * R
+    nt = min(nt, up * fit.nfft)
+    q = (np.fft.ifft(full, axis=0)[:nt] * (up * fit.nfft)).T
     azs = p.azimuth + np.arange(-cfg.refine_width, cfg.refine_width + 1e-12, cfg.refine_width / 8)
     adv = plane_wave_advance(fit.mics, fit.c, azs, p.elevation)  # (D, M)
     ts = p.time + np.arange(-cfg.refine_delay, cfg.refine_delay + 1e-12, 1 / (up * fs))
