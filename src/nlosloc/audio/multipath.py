@@ -152,17 +152,6 @@ class MultipathFit:
         Xw, f = whitened_spectra(x[i0:i1].T, self.fs, band)
         return float(srp_phat(Xw, f, self.mics, self.c, np.array([az]), el)[0])
 
-    def beam_of(self, k: int) -> np.ndarray:
-        """Time signal ``(nfft,)`` of path ``k`` alone: the residual plus its copy, beamed to it.
-
-        What the delay-and-sum beam toward path ``k`` would be with every other
-        fitted path taken out.
-        """
-        p = self.paths[k]
-        own = self.residual + self.copy_spectra(k)
-        b = (own * _steer(self, p.azimuth, p.elevation).conj()).mean(axis=1)
-        return _irfft_band(b, self.bins, self.nfft)
-
 
 def others_signals(fit: MultipathFit, k: int) -> np.ndarray:
     """Channels ``(nfft, M)`` of every fitted path's copy but ``k``'s (band-limited).
@@ -179,13 +168,6 @@ def _full(spec, bins, nfft) -> np.ndarray:
     full = np.zeros((nfft // 2 + 1, *np.shape(spec)[1:]), dtype=complex)
     full[bins] = spec
     return full
-
-
-def _irfft_band(spec, bins, nfft):
-    """Real time signal ``(nfft,)`` from spectra on the band's bins."""
-    full = np.zeros(nfft // 2 + 1, dtype=complex)
-    full[bins] = spec
-    return np.fft.irfft(full, nfft)
 
 
 def _steer(fit, az, el) -> np.ndarray:
@@ -525,7 +507,7 @@ def fit_multipath(
         # a copy of a path from its own direction, within the wavelet's length of it, is
         # the part of the wavelet the first window missed (a second lobe): it goes back in
         paths = _drop_satellites(fit, paths, cfg)
-        paths = _update_wavelet(fit, paths, fit.support, noise_sd)
+        paths = _update_wavelet(fit, paths, fit.support)
         paths = _prune(fit, _sweep(fit, paths, cfg, 1), penalty)
     paths = _grow(fit, paths, cfg, t_lo, t_hi, penalty)
     paths = _drop_residues(fit, _prune(fit, paths, penalty), cfg)
@@ -650,7 +632,7 @@ def _prune(fit, paths, penalty) -> list[FittedPath]:
     return paths
 
 
-def _update_wavelet(fit, paths, support: float, noise_sd: float) -> list[FittedPath]:
+def _update_wavelet(fit, paths, support: float) -> list[FittedPath]:
     """The wavelet that best explains the data given the paths, time-limited; paths re-timed.
 
     Per bin, eq. 1 is linear in W(f): W = sum_m conj(H_m) X_m / sum_m |H_m|^2
@@ -684,7 +666,8 @@ def _update_wavelet(fit, paths, support: float, noise_sd: float) -> list[FittedP
     W[ok] = (np.conj(H[ok]) * data[ok]).sum(axis=1) / den[ok]
     # back to time (origin at sample nfft / 2), limited to [-pre, support - pre]
     half = fit.nfft // 2
-    y = _irfft_band(W * np.exp(-2j * np.pi * fit.freqs * half / fit.fs), fit.bins, fit.nfft)
+    shifted = W * np.exp(-2j * np.pi * fit.freqs * half / fit.fs)
+    y = np.fft.irfft(_full(shifted, fit.bins, fit.nfft), fit.nfft)
     # (a turned copy's tails reach beyond its envelope: a lobe's length more either side)
     lobe = int(round(fit.duration * fit.fs))
     i0 = max(half - lobe, 0)

@@ -124,10 +124,13 @@ def envelope_edge(y: np.ndarray, coarse: float, noise_sd: float, span: int, frac
     float
         Onset, fractional samples; ``coarse`` when no clear peak is found.
     """
+    return leading_edge(analytic_envelope(y), coarse, noise_sd, span, frac)
+
+
+def analytic_envelope(y: np.ndarray) -> np.ndarray:
+    """|y + j H{y}|, zero-padded so that the transform's wrap-around stays off ``y``."""
     from scipy.signal import hilbert
 
     y = np.asarray(y, dtype=float)
     n = len(y)
-    pad = np.zeros(n)  # zero padding keeps the transform's wrap-around off the window
-    env = np.abs(hilbert(np.concatenate([pad, y, pad])))[n : 2 * n]
-    return leading_edge(env, coarse, noise_sd, span, frac)
+    return np.abs(hilbert(np.concatenate([np.zeros(n), y, np.zeros(n)])))[n : 2 * n]

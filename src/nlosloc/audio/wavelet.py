@@ -10,15 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from nlosloc.audio.onset import envelope_edge
-
-
-def analytic_envelope(y: np.ndarray) -> np.ndarray:
-    """|y + j H{y}|, zero-padded so that the transform's wrap-around stays off ``y``."""
-    from scipy.signal import hilbert
-
-    n = len(y)
-    return np.abs(hilbert(np.concatenate([np.zeros(n), y, np.zeros(n)])))[n : 2 * n]
+from nlosloc.audio.onset import analytic_envelope, envelope_edge
 
 
 def wavelet_window(
