@@ -117,3 +117,39 @@ def test_the_information_criterion_adds_nothing_to_noise():
     x = mixture(mics, [(0.008, 1.0, 0.3 * p)], noise=0.03)
     out = fit(mics, x, (300.0, 3000.0), 0.03, [(0.008 + edge(p), 1.0, 0.0)]).paths
     assert len(out) == 1
+
+
+def test_phasors_are_the_exponentials_on_an_fft_band():
+    """The running product equals exp(-j 2 pi f tau) to 1e-12 over 2,000 bins."""
+    from nlosloc.audio.multipath import phasors
+
+    f = np.fft.rfftfreq(8192, 1 / FS)[40:2040]
+    tau = np.random.default_rng(3).uniform(-4e-4, 4e-4, (5, 8))
+    direct = np.exp(-2j * np.pi * tau[:, None, :] * f[None, :, None])
+    got = phasors(f, tau)
+    assert got.shape == (5, 2000, 8)
+    assert np.abs(got - direct).max() < 1e-12
+    # bins that are not equally spaced are computed directly
+    g = np.concatenate([f[:10], f[20:30]])
+    assert (
+        np.abs(phasors(g, tau) - np.exp(-2j * np.pi * tau[:, None, :] * g[None, :, None])).max()
+        < 1e-15
+    )
+
+
+def test_zoom_reads_the_inverse_transform_at_the_delays_asked():
+    """The chirp-z read equals the sum over the band's bins at each delay (a direct DFT)."""
+    from nlosloc.audio.multipath import _zoom
+
+    rng = np.random.default_rng(4)
+    f = np.fft.rfftfreq(4096, 1 / FS)[25:420]
+    spec = rng.standard_normal((len(f), 3)) + 1j * rng.standard_normal((len(f), 3))
+    t0, dt, n = 1.3e-3, 1 / (6 * FS), 300
+    t = t0 + dt * np.arange(n)
+    direct = np.einsum("fm,ft->tm", spec, np.exp(2j * np.pi * f[:, None] * t[None, :]))
+    cache = {}
+    got = _zoom(spec, f, t0, dt, n, cache)
+    assert np.abs(got - direct).max() < 1e-9 * np.abs(direct).max()
+    assert len(cache) == 1
+    again = _zoom(spec[:, :1], f, t0, dt, n, cache)  # the kept transform, on one column
+    assert np.abs(again[:, 0] - direct[:, 0]).max() < 1e-9 * np.abs(direct).max()

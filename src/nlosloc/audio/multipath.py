@@ -269,9 +269,7 @@ def _correlations(fit, R, dirs, t_lo, t_hi, steer=None):
             fit.cache[key] = np.exp(2j * np.pi * fit.freqs[:, None] * np.arange(i1 - i0) / fs)
         cc = np.einsum("df,ft->dt", b * np.exp(2j * np.pi * fit.freqs * i0 / fs), fit.cache[key])
     else:
-        full = np.zeros((len(dirs), fit.nfft), dtype=complex)
-        full[:, fit.bins] = b
-        cc = np.fft.ifft(full, axis=1)[:, i0:i1] * fit.nfft
+        cc = _zoom(b.T, fit.freqs, i0 / fs, 1.0 / fs, i1 - i0, fit.cache).T
     return cc / fit.w_energy, i0
 
 
@@ -287,10 +285,58 @@ def _steering(fit, dirs) -> np.ndarray:
     if new:
         d = dirs[new]
         adv = plane_wave_advance(fit.mics, fit.c, d[:, 0], d[:, 1])  # (D, M)
-        st = np.exp(-2j * np.pi * adv[:, None, :] * fit.freqs[None, :, None])
+        st = phasors(fit.freqs, adv)
         for j, i in enumerate(new):
             cache[keys[i]] = st[j]
     return np.stack([cache[k] for k in keys])
+
+
+def phasors(freqs: np.ndarray, delays: np.ndarray) -> np.ndarray:
+    """exp(-j 2 pi f tau) of delays ``tau`` ``(D, M)`` s at ``freqs`` ``(F,)`` Hz, ``(D, F, M)``.
+
+    On equally spaced bins f_k = f_0 + k df (a band of an FFT's) as
+    exp(-j 2 pi f_0 tau) exp(-j 2 pi df tau)^k, a running product: one complex
+    multiply per element instead of an exponential (relative error ~ k eps).
+    """
+    freqs = np.asarray(freqs, dtype=float)
+    tau = np.asarray(delays, dtype=float)
+    F = len(freqs)
+    df = freqs[1] - freqs[0] if F > 1 else 0.0
+    if F < 3 or not np.allclose(np.diff(freqs), df, rtol=0, atol=1e-9 * max(abs(df), 1.0)):
+        return np.exp(-2j * np.pi * tau[:, None, :] * freqs[None, :, None])
+    out = np.empty((tau.shape[0], F, tau.shape[1]), dtype=complex)
+    out[:, 0] = np.exp(-2j * np.pi * freqs[0] * tau)
+    out[:, 1:] = np.exp(-2j * np.pi * df * tau)[:, None, :]
+    return np.cumprod(out, axis=1, out=out)
+
+
+def _zoom(
+    spec: np.ndarray, freqs: np.ndarray, t0: float, dt: float, n: int, cache=None
+) -> np.ndarray:
+    """sum_f spec(f) exp(j 2 pi f (t0 + i dt)) for i < n, along axis 0 of ``spec`` ``(F, ...)``.
+
+    The inverse transform read at ``n`` delays only, as a chirp-z transform
+    (Rabiner, Schafer & Rader 1969; :func:`scipy.signal.czt`) on the band's equally
+    spaced bins: FFTs of about F + n points instead of one as long as the delays'
+    grid (the matched filters need a few hundred delays of a grid 2-8 times finer
+    than the samples). Returns ``(n, ...)``; ``cache`` (a dict) keeps the transforms
+    (their chirps) for the next call of the same size and step.
+    """
+    from scipy.signal import CZT
+
+    f = np.asarray(freqs, dtype=float)
+    x = spec * np.exp(2j * np.pi * f * t0).reshape((-1,) + (1,) * (spec.ndim - 1))
+    if len(f) < 2:
+        return np.broadcast_to(x.sum(axis=0), (n, *spec.shape[1:])).copy()
+    df = f[1] - f[0]
+    # x_k z_i^{-k} with z_i = exp(-j 2 pi df dt i): w = exp(j 2 pi df dt), a = 1
+    key = ("czt", len(f), n, float(df * dt))
+    cache = {} if cache is None else cache
+    if key not in cache:
+        cache[key] = CZT(len(f), m=n, w=np.exp(2j * np.pi * df * dt), a=1.0)
+    y = cache[key](x, axis=0)
+    ramp = np.exp(2j * np.pi * f[0] * dt * np.arange(n))
+    return y * ramp.reshape((-1,) + (1,) * (spec.ndim - 1))
 
 
 def _peak(fit, cc, i0, dirs, mask=None):
@@ -378,13 +424,10 @@ def _refine(fit, R, p: FittedPath, cfg) -> FittedPath:
     reach = float(np.max(np.linalg.norm(fit.mics, axis=1))) / fit.c
     tau0 = p.time - cfg.refine_delay - reach - 2 / fs
     nt = int(np.ceil(2 * (cfg.refine_delay + reach + 2 / fs) * up * fs)) + 2
-    w = np.conj(fit.wavelet) * np.exp(2j * np.pi * fit.freqs * tau0) / fit.w_energy
-    # q_m(tau0 + j / (up fs)), (M, nt): an inverse FFT ``up`` times longer than the bins'
-    # (exact at the grid's delays; and an FFT, unlike BLAS, sums alike in any process)
-    full = np.zeros((up * fit.nfft, R.shape[1]), dtype=complex)
-    full[fit.bins] = w[:, None] * R
-    nt = min(nt, up * fit.nfft)
-    q = (np.fft.ifft(full, axis=0)[:nt] * (up * fit.nfft)).T
+    w = np.conj(fit.wavelet) / fit.w_energy
+    # q_m(tau0 + j / (up fs)), (M, nt), exact at the grid's delays (and an FFT, unlike
+    # BLAS, sums alike in any process)
+    q = _zoom(w[:, None] * R, fit.freqs, tau0, 1.0 / (up * fs), nt, fit.cache).T
     azs = p.azimuth + np.arange(-cfg.refine_width, cfg.refine_width + 1e-12, cfg.refine_width / 8)
     adv = plane_wave_advance(fit.mics, fit.c, azs, p.elevation)  # (D, M)
     ts = p.time + np.arange(-cfg.refine_delay, cfg.refine_delay + 1e-12, 1 / (up * fs))
