@@ -740,3 +740,35 @@ def test_wrapper_validation():
         FilterConfig(passes=0)
     with pytest.raises(FilterError, match="min_evidence"):
         GridFilter(g, config=FilterConfig(min_evidence=1.0))
+
+
+def test_point_estimate_is_the_heaviest_mode_not_the_mean():
+    """Two modes of mass 0.6 and 0.4, 4 m apart: the point sits on the heavier (to 1 cm),
+    the mean 1.6 m from it; the reported spread about the point counts the other mode."""
+    g = Grid((0.0, 0.0), (100, 120), 0.05)
+    X, Y = np.meshgrid(g.xs, g.ys)
+    a = np.exp(-((X - 1.0) ** 2 + (Y - 2.0) ** 2) / (2 * 0.1**2))
+    b = np.exp(-((X - 5.0) ** 2 + (Y - 2.0) ** 2) / (2 * 0.1**2))
+    prior = 0.6 * a / a.sum() + 0.4 * b / b.sum()
+    est = GridFilter(g, prior=prior).estimate()
+    assert np.hypot(*(est.point - [1.0, 2.0])) < 0.01
+    assert est.mean[0] == pytest.approx(0.6 * 1.0 + 0.4 * 5.0, abs=0.01)
+    # E[(x - p)^2] = 0.4 * 4^2 + sigma^2 about the heavier mode
+    assert est.point_cov[0, 0] == pytest.approx(0.4 * 16 + 0.1**2, rel=0.01)
+    assert est.point_cov[0, 0] > est.cov[0, 0]
+
+
+def test_a_crescent_mode_is_estimated_on_its_ridge():
+    """A belief along a half circle of radius 2 m with its peak at the top: one mode (the
+    raster's bumps along the ridge merged), whose mean falls 0.5 m or more inside the arc
+    while its core's stays within 8 cm of the arc, at the peak's bearing."""
+    g = Grid((-3.0, -1.0), (100, 120), 0.05)
+    X, Y = np.meshgrid(g.xs, g.ys)
+    r, th = np.hypot(X, Y), np.arctan2(Y, X)
+    prior = np.exp(-((r - 2.0) ** 2) / (2 * 0.08**2)) * np.exp(-((th - np.pi / 2) ** 2) / 2.0)
+    prior = prior * (Y > 0)
+    est = GridFilter(g, prior=prior + 1e-12).estimate()
+    assert len(est.modes) == 1
+    assert abs(np.hypot(*est.mean) - 2.0) > 0.5
+    assert abs(np.hypot(*est.point) - 2.0) < 0.08
+    assert abs(np.arctan2(est.point[1], est.point[0]) - np.pi / 2) < 0.02

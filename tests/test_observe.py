@@ -156,3 +156,21 @@ def test_frames_without_depth_are_not_mapped_but_localize_runs():
     res = localize(session)
     assert len(res.events) == len(full)
     assert all(np.isfinite([e.x, e.y]).all() for e in res.events)
+
+
+def test_los_decision_uses_only_frames_up_to_the_event():
+    """A detection along the first arrival 0.29 s after the event does not make it LOS; 0.2 s
+    before, it does (issue 13, section 7)."""
+    session = _sim("chamber:5").session
+    first = observe_session(session)[0]
+    assert first.kind == "nlos"
+    t = first.t
+    az = first.analysis.first.azimuth_map - session.pose_at(t)[2]  # robot frame
+    spot = 2.0 * np.array([[np.cos(az), np.sin(az)]])
+    for lag, kind in ((0.29, "nlos"), (-0.2, "los")):
+        s = dataclasses.replace(session)
+        s.scans = [dataclasses.replace(sc) for sc in session.scans]
+        k = int(np.argmin([abs(sc.t - (t + lag)) for sc in s.scans]))
+        assert abs(s.scans[k].t - (t + lag)) < 0.06
+        s.scans[k].detections = spot
+        assert observe_session(s)[0].kind == kind, lag

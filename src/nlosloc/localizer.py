@@ -117,7 +117,13 @@ class LocalizeConfig:
 
 @dataclass
 class EventResult:
-    """The estimate after one sound event (one entry of ``nlosloc-result/1``)."""
+    """The estimate after one sound event (one entry of ``nlosloc-result/1``).
+
+    ``x``, ``y`` are the heaviest mode's estimate (its core's mean, see
+    :class:`~nlosloc.filter.estimates.Mode`) and ``cov`` the belief's second
+    moment about it; ``mean`` is the belief's mean, which for a multimodal
+    belief lies between the modes; ``modes`` are all modes, heaviest first.
+    """
 
     t: float
     kind: str
@@ -126,6 +132,7 @@ class EventResult:
     cov: np.ndarray
     modes: list = field(default_factory=list)
     entropy: float = float("nan")
+    mean: np.ndarray | None = None
     observation: EventObservation | None = None
     log_likelihood: np.ndarray | None = None
     prior: np.ndarray | None = None
@@ -142,11 +149,19 @@ class EventResult:
             "y": float(self.y),
             "cov": np.asarray(self.cov, dtype=float).tolist(),
             "entropy": float(self.entropy),
+            "estimate": "heaviest mode",
             "modes": [
-                {"x": float(m.position[0]), "y": float(m.position[1]), "mass": float(m.mass)}
+                {
+                    "x": float(m.estimate[0]),
+                    "y": float(m.estimate[1]),
+                    "mass": float(m.mass),
+                    "cov": np.asarray(m.cov, dtype=float).tolist(),
+                }
                 for m in self.modes
             ],
         }
+        if self.mean is not None:
+            out["mean"] = {"x": float(self.mean[0]), "y": float(self.mean[1])}
         if self.report is not None and self.report.downweighted:
             out["downweighted"] = str(self.report.reason)
         return out
@@ -350,7 +365,9 @@ class Localizer:
 
         Items must come in time order. Returns the estimate after the item
         (for a camera frame, ``kind`` is ``camera`` and only ``x``, ``y``,
-        ``cov`` are filled in).
+        ``cov`` are filled in, with the belief's mean and covariance: the modes,
+        which a sound event's estimate reports, cost some 20 ms on a 200 x 200
+        grid, and a frame comes some ten times a second).
         """
         if not isinstance(item, Scan | EventObservation):
             raise NlosError(
@@ -403,7 +420,13 @@ class Localizer:
                 self.filter.update_log(loglik)
         mean, cov = mean_cov(self.filter.belief, self.grid)
         return EventResult(
-            t=scan.t, kind="camera", x=float(mean[0]), y=float(mean[1]), cov=cov, grid=self.grid
+            t=scan.t,
+            kind="camera",
+            x=float(mean[0]),
+            y=float(mean[1]),
+            cov=cov,
+            grid=self.grid,
+            mean=mean,
         )
 
     def _sound(self, obs: EventObservation) -> EventResult:
@@ -424,11 +447,12 @@ class Localizer:
             grid=self.grid,
             t=obs.t,
             kind=obs.kind,
-            x=float(est.mean[0]),
-            y=float(est.mean[1]),
-            cov=est.cov,
+            x=float(est.point[0]),
+            y=float(est.point[1]),
+            cov=est.point_cov,
             modes=list(est.modes),
             entropy=float(est.entropy),
+            mean=np.asarray(est.mean, dtype=float),
             observation=obs,
             log_likelihood=loglik if self.keep_beliefs else None,
             prior=prior,

@@ -54,7 +54,8 @@ class ObserveConfig:
     detection_tolerance : float
         A detection this close in bearing to the first arrival makes it LOS, rad.
     detection_window : float
-        Camera frames this close in time to the event count, s.
+        Camera frames up to this long before the event count, s (none after it:
+        the decision uses what the camera had seen when the sound came).
     resolution : float
         Occupancy grid cell, m.
     remap_distance, remap_angle : float
@@ -317,10 +318,10 @@ def _held(wall, segments, tol: float = 0.05) -> bool:
 
 
 def _detections_near(session, scans, t: float, window: float) -> np.ndarray:
-    """Camera detections within ``window`` s of ``t``, in the map frame ``(D, 2)``."""
+    """Camera detections of the frames in ``[t - window, t]``, in the map frame ``(D, 2)``."""
     out = []
     for s in scans:
-        if abs(s.t - t) <= window and s.detections is not None and len(s.detections):
+        if t - window <= s.t <= t and s.detections is not None and len(s.detections):
             out.append(robot_to_map(s.detections, session.pose_at(s.t)))
     return np.vstack(out) if out else np.zeros((0, 2))
 

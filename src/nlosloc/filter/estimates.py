@@ -123,6 +123,11 @@ class Mode:
         ``(2, 2)`` covariance within the basin, m^2.
     index : tuple of int
         ``(iy, ix)`` of the peak cell.
+    core : numpy.ndarray
+        ``(2,)`` mean of the belief over the mode's core (its cells whose
+        smoothed density is at least ``core`` times the peak's, 0.9 by default),
+        metres: the mode's point estimate (sub-cell; unlike ``mean``, it does
+        not fall between the arms of a fan- or crescent-shaped basin).
     """
 
     position: np.ndarray
@@ -130,6 +135,12 @@ class Mode:
     mean: np.ndarray
     cov: np.ndarray
     index: tuple[int, int]
+    core: np.ndarray | None = None
+
+    @property
+    def estimate(self) -> np.ndarray:
+        """The mode's point estimate ``(2,)``, metres: ``core`` (``position`` if not set)."""
+        return self.position if self.core is None else self.core
 
 
 def modes(
@@ -139,6 +150,8 @@ def modes(
     *,
     smoothing: float | None = None,
     max_modes: int | None = None,
+    saddle: float = 0.6,
+    core: float = 0.9,
 ) -> list[Mode]:
     """The modes of a belief with their masses, sorted by mass.
 
@@ -146,11 +159,14 @@ def modes(
     that cell-scale ripples do not count as modes), and every cell is sent
     up the steepest ascent of the smoothed density among its 8 neighbours to
     a local maximum (a discrete watershed, Vincent & Soille, IEEE PAMI 13(6),
-    1991). Each maximum's basin is one mode; its mass, mean and covariance
-    are those of the *unsmoothed* belief over the basin. Values below 2^-k of
-    the peak (k ~ 47 for a 160 x 160 grid) are treated as equal, and ties are
-    broken by cell order, so flat regions (the floor) form plateaus, not
-    thousands of spurious peaks.
+    1991). Two neighbouring basins are one mode when the pass between them is
+    at least ``saddle`` times the lower peak (persistence: a ridge that a
+    raster breaks into bumps, or a shoulder, is not a mode of its own;
+    Edelsbrunner, Letscher & Zomorodian 2002), merged from the highest pass
+    down. Each mode's mass, mean and covariance are those of the *unsmoothed*
+    belief over its cells. Values below 2^-k of the peak (k ~ 47 for a
+    160 x 160 grid) are treated as equal, and ties are broken by cell order,
+    so flat regions (the floor) form plateaus, not thousands of spurious peaks.
 
     Parameters
     ----------
@@ -164,6 +180,12 @@ def modes(
         none).
     max_modes : int, optional
         Report at most this many.
+    saddle : float
+        In ``(0, 1]``: basins whose pass is at least this fraction of the lower
+        peak are merged (1: only equal heights).
+    core : float
+        In ``(0, 1]``: a mode's estimate is its belief's mean over its cells
+        whose smoothed density is at least this fraction of the peak's.
 
     Returns
     -------
@@ -197,7 +219,8 @@ def modes(
     roots = np.flatnonzero(ptr == np.arange(n))
     lut = np.empty(n, dtype=np.int64)
     lut[roots] = np.arange(len(roots))
-    label = lut[ptr]
+    # (a merged mode keeps the label of its highest basin, whose root is its peak)
+    label = _merge(lut[ptr].reshape(ny, nx), s, s.ravel()[roots], saddle).ravel()
     # per basin: mass, and the moments of those reported about the root cell (for precision)
     w = b.ravel()
     ry, rx = np.divmod(roots, nx)
@@ -221,6 +244,12 @@ def modes(
         sxy = (wj @ (dx * dy)) / m - ex * ey
         syy = (wj @ (dy * dy)) / m - ey * ey
         pos = np.array([g.xs[rx[j]], g.ys[ry[j]]])
+        # the core: the mode's cells whose smoothed density is near its peak's
+        near = s.ravel()[cells] >= core * s.ravel()[roots[j]]
+        wc = (
+            wj[near] / wj[near].sum() if wj[near].sum() > 0 else np.full(near.sum(), 1 / near.sum())
+        )
+        core_xy = pos + np.array([wc @ dx[near], wc @ dy[near]])
         out.append(
             Mode(
                 position=pos,
@@ -228,6 +257,56 @@ def modes(
                 mean=pos + np.array([ex, ey]),
                 cov=np.array([[sxx, sxy], [sxy, syy]]),
                 index=(int(ry[j]), int(rx[j])),
+                core=core_xy,
             )
         )
     return out
+
+
+def _merge(label: np.ndarray, s: np.ndarray, peak: np.ndarray, saddle: float) -> np.ndarray:
+    """Basin labels ``(ny, nx)`` with neighbours merged where their pass is high (persistence).
+
+    The pass between basins a and b is the highest min(s_i, s_j) over 8-neighbour
+    cell pairs i in a, j in b. Passes are taken from the highest down; the two
+    modes they join become one (the higher peak's) when the pass is at least
+    ``saddle`` times the lower of the two modes' peaks ``peak`` (per label).
+    """
+    n_lab = len(peak)
+    if n_lab < 2:
+        return label
+    pairs = []
+    for sl_a, sl_b in (
+        ((slice(None), slice(None, -1)), (slice(None), slice(1, None))),
+        ((slice(None, -1), slice(None)), (slice(1, None), slice(None))),
+        ((slice(None, -1), slice(None, -1)), (slice(1, None), slice(1, None))),
+        ((slice(None, -1), slice(1, None)), (slice(1, None), slice(None, -1))),
+    ):
+        a, b = label[sl_a].ravel(), label[sl_b].ravel()
+        v = np.minimum(s[sl_a].ravel(), s[sl_b].ravel())
+        diff = a != b
+        lo, hi = np.minimum(a[diff], b[diff]), np.maximum(a[diff], b[diff])
+        pairs.append((lo * n_lab + hi, v[diff]))
+    keys = np.concatenate([k for k, _ in pairs])
+    vals = np.concatenate([v for _, v in pairs])
+    if len(keys) == 0:
+        return label
+    uniq, inv = np.unique(keys, return_inverse=True)
+    best = np.full(len(uniq), -np.inf)
+    np.maximum.at(best, inv, vals)
+    parent = np.arange(n_lab)
+    height = np.asarray(peak, dtype=float).copy()
+
+    def find(i: int) -> int:
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    for k in np.argsort(-best, kind="stable"):
+        ra, rb = find(int(uniq[k] // n_lab)), find(int(uniq[k] % n_lab))
+        if ra == rb or best[k] < saddle * min(height[ra], height[rb]):
+            continue
+        hi_r, lo_r = (ra, rb) if height[ra] >= height[rb] else (rb, ra)
+        parent[lo_r] = hi_r
+    roots = np.array([find(i) for i in range(n_lab)])
+    return roots[label]

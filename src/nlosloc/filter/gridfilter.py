@@ -95,6 +95,14 @@ class Estimate:
         Heaviest first.
     entropy : float
         Nats, over the cells.
+    point : numpy.ndarray
+        ``(2,)`` the point estimate, metres: the heaviest mode's
+        (:attr:`Mode.estimate`, its core's mean), which the mean of a
+        multimodal belief is not (it falls between the modes).
+    point_cov : numpy.ndarray
+        ``(2, 2)`` the belief's second moment about ``point``, m^2:
+        ``cov + (mean - point)(mean - point)^T`` (the covariance when the
+        point is the mean; the other modes' spread counts in it).
     """
 
     t: float | None
@@ -103,6 +111,8 @@ class Estimate:
     cov: np.ndarray
     modes: tuple[Mode, ...]
     entropy: float
+    point: np.ndarray | None = None
+    point_cov: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -302,11 +312,18 @@ class GridFilter:
         """MAP, mean, covariance, modes and entropy of the current belief."""
         b, g = self._belief, self.grid
         mean, cov = mean_cov(b, g)
+        found = tuple(modes(b, g, self.config.min_mass))
+        # the heaviest basin, whatever its mass, gives the point estimate
+        heaviest = found[0] if found else modes(b, g, 0.0, max_modes=1)[0]
+        point = np.asarray(heaviest.estimate, dtype=float)
+        d = mean - point
         return Estimate(
             t=self.t,
             map=map_estimate(b, g),
             mean=mean,
             cov=cov,
-            modes=tuple(modes(b, g, self.config.min_mass)),
+            modes=found,
             entropy=entropy(b),
+            point=point,
+            point_cov=cov + np.outer(d, d),
         )
