@@ -120,6 +120,9 @@ class EventObservation:
     edge : Wedge or None
         The diffraction edge the first arrival is tied to, as seen from
         ``origin`` (None when it is tied to none, or the edge ends no segment).
+    seen : bool
+        Whether the camera saw a target in the first arrival's direction (in the
+        frames up to the event).
     """
 
     analysis: EventAnalysis
@@ -137,6 +140,7 @@ class EventObservation:
     detections: np.ndarray
     occupied: np.ndarray
     edge: Wedge | None
+    seen: bool = False
 
     @property
     def t(self) -> float:
@@ -299,6 +303,7 @@ def _observe_event(
         detections=dets,
         occupied=occupied,
         edge=wedge,
+        seen=bool(seen),
     )
 
 

@@ -22,6 +22,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from nlosloc.filter import Grid
+from nlosloc.likelihood.firstpath import log_first_path
 from nlosloc.likelihood.paper import log_diffraction, log_direct, log_reflection
 from nlosloc.likelihood.physics import PhysicsConfig, log_physics
 from nlosloc.observe import EventObservation
@@ -197,16 +198,33 @@ class PhysicsModel:
     name: str = "physics"
 
     def log_likelihood(self, obs, grid, state, belief):
-        """The physics likelihood and the edges' updated corner weights."""
+        """The physics likelihood and the edges' updated corner weights.
+
+        A target the camera sees: the direct ray. A first arrival tied to an
+        edge, in an NLOS event: :func:`log_physics`. Otherwise the first arrival
+        is the direct sound or a wall's reflection (:func:`log_first_path`).
+        """
         edges: tuple[EdgeBelief, ...] = state or ()
         an = obs.analysis
         if an.first is None:
             return None, edges
-        if obs.kind == "los":
+        if obs.seen:
             return first_arrival_ray(obs, grid, self.sigma_direct, self.ray_range_scale), edges
         edge = obs.edge
-        if edge is None:
-            return None, edges
+        if obs.kind == "los" or edge is None:
+            # the first arrival as the direct sound or a wall's reflection
+            ll = log_first_path(
+                grid.xs,
+                grid.ys,
+                obs.origin,
+                an.first.azimuth_map,
+                obs.walls,
+                an.first.onset,
+                [(a.onset, a.azimuth_map) for a in an.arrivals[1:]],
+                self.speed_of_sound,
+                self.physics,
+            )
+            return ll, edges
         k = self._match(edges, edge.point)
         if k is None:
             edges, k = (*edges, EdgeBelief(edge.point)), len(edges)

@@ -111,8 +111,10 @@ def _margins(w, E, cfg) -> tuple[float, float]:
 
     Walls are seen only in part: they may reach ``cfg.wall_margin`` beyond what
     was seen, except at an end that is the diffraction edge ``E`` itself (there
-    the wall really ends).
+    the wall really ends; None: no edge).
     """
+    if E is None:
+        return cfg.wall_margin, cfg.wall_margin
     m0 = 0.0 if np.hypot(*(w.p0 - E)) < 0.1 else cfg.wall_margin
     m1 = 0.0 if np.hypot(*(w.p1 - E)) < 0.1 else cfg.wall_margin
     return m0, m1

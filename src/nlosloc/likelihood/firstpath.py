@@ -1,0 +1,205 @@
+"""The first arrival as the direct sound or a wall's reflection: the likelihood without an edge.
+
+Beyond the published method (issue 13, section 1). When the first arrival
+points at no perceived edge, the edge that diffracts may be too weak to
+detect (a thick wall, a far corner, a room rendered without diffraction):
+then the first sound to reach the array is the direct one, or, when the
+direct path is blocked, a specular reflection. For a candidate target at
+cell x, with A the array centre and each perceived wall w (A'_w the array
+mirrored in it), the hypotheses for the first arrival are
+
+* direct: L_1(x) = |x - A|, from the bearing of x; the path must cross no
+  perceived wall;
+* reflected by w: L_1(x) = |x - A'_w|, from the point P_w(x) where x -> A'_w
+  crosses w (within its extent and margins), the legs x -> P_w and P_w -> A
+  crossing no other perceived wall, and the direct path blocked by a perceived
+  wall (else it would come first);
+* reflected by a wall not seen: nothing locates the target (the floor).
+
+Each cell takes the hypothesis that holds there (they exclude one another,
+up to the rare cell with two; the larger counts). Its first arrival must
+come from the predicted direction (sigma ``sigma_azimuth``); the later
+arrivals j are scored as in :func:`~nlosloc.likelihood.physics.log_physics`
+against the cell's other first- and second-order speculars (x -> w1 -> w2 -> A
+through the array mirrored twice), on the time difference
+
+    t_j - t_1 = (L_w(x) - L_1(x)) / c                                     (1)
+
+and the direction of P_w(x), with the floor ``unexplained`` for an arrival
+no path explains. The range along a ray comes from (1): no emission time is
+needed. A half-normal prior on L_1 (scale ``behind_edge_scale``) keeps cells
+the sound could hardly reach from weighing as much as near ones.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from nlosloc.likelihood.paths import _crossing, _mirror, crosses_walls, from_wall
+
+
+def _wrap(a):
+    """Angles to [-pi, pi)."""
+    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
+
+
+def _speculars(A, walls, x, y, cfg):
+    """First-order specular of every wall for cells ``x``, ``y`` (1-D): lengths, bearings, valid.
+
+    Returns three lists (one entry per wall) of ``(N,)`` arrays: L_w = |x - A'_w|,
+    the bearing of P_w from A, and whether the path exists (both on the wall's
+    seen side, P_w on it, legs unblocked by the other walls).
+    """
+    lengths, bearings, valids = [], [], []
+    for k, w in enumerate(walls):
+        a_img = _mirror(A, w)
+        others = walls[:k] + walls[k + 1 :]
+        px, py, ok = _crossing(w, None, cfg, x, y, a_img[0], a_img[1])
+        # the array and the cell on the side the wall was seen from
+        ok &= ((x - w.p0[0]) * w.normal[0] + (y - w.p0[1]) * w.normal[1] > 0) & bool(
+            (A - w.p0) @ w.normal > 0
+        )
+        if others and ok.any():
+            v = np.flatnonzero(ok)
+            ok[v] = ~(
+                crosses_walls(x[v], y[v], px[v], py[v], others)
+                | crosses_walls(px[v], py[v], A[0], A[1], others)
+            )
+        lengths.append(np.hypot(a_img[0] - x, a_img[1] - y))
+        bearings.append(np.arctan2(py - A[1], px - A[0]))
+        valids.append(ok)
+    return lengths, bearings, valids
+
+
+def _second_order(A, walls, x, y, cfg, directions):
+    """Second-order speculars x -> w1 -> w2 -> A for cells ``x``, ``y`` (1-D).
+
+    Through the array mirrored in w2 and then in w1 (A''): L = |x - A''|; both
+    reflection points on their walls (with margins), no leg crossing another
+    wall. Only pairs whose last wall w2 some direction of ``directions`` (rad)
+    meets are formed (such a path arrives from w2). Returns a list of
+    ``(L, bearing, valid)`` of ``(N,)`` arrays.
+    """
+    out = []
+    for j, w2 in enumerate(walls):
+        if (A - w2.p0) @ w2.normal <= 0 or not any(
+            from_wall(A, w2, None, cfg, az) for az in directions
+        ):
+            continue
+        a1 = _mirror(A, w2)
+        for i, w1 in enumerate(walls):
+            if i == j or (a1 - w1.p0) @ w1.normal <= 0:
+                continue
+            a2 = _mirror(a1, w1)
+            rest = [w for k, w in enumerate(walls) if k not in (i, j)]
+            p1x, p1y, ok = _crossing(w1, None, cfg, x, y, a2[0], a2[1])
+            p2x, p2y, ok2 = _crossing(w2, None, cfg, p1x, p1y, a1[0], a1[1])
+            ok &= ok2 & ((x - w1.p0[0]) * w1.normal[0] + (y - w1.p0[1]) * w1.normal[1] > 0)
+            if rest and ok.any():
+                v = np.flatnonzero(ok)
+                ok[v] = ~(
+                    crosses_walls(x[v], y[v], p1x[v], p1y[v], rest)
+                    | crosses_walls(p1x[v], p1y[v], p2x[v], p2y[v], rest)
+                    | crosses_walls(p2x[v], p2y[v], A[0], A[1], rest)
+                )
+            out.append((np.hypot(a2[0] - x, a2[1] - y), np.arctan2(p2y - A[1], p2x - A[0]), ok))
+    return out
+
+
+def log_first_path(xs, ys, origin, azimuth: float, walls, first_onset, later, c, cfg):
+    """Log-likelihood over the grid of an event whose first arrival no edge explains.
+
+    log(floor + (1 - floor) L / max L), L of :func:`first_path_likelihood`
+    (same parameters).
+    """
+    like = first_path_likelihood(xs, ys, origin, azimuth, walls, first_onset, later, c, cfg)
+    top = like.max() if like.size else 0.0
+    return np.log(cfg.floor + (1.0 - cfg.floor) * (like / top if top > 0 else like))
+
+
+def first_path_likelihood(xs, ys, origin, azimuth: float, walls, first_onset, later, c, cfg):
+    """The likelihood over the grid of the first arrival as a direct or reflected path.
+
+    Parameters
+    ----------
+    xs, ys : arrays
+        Cell centres, m.
+    origin : (2,) array
+        Array centre, m, map frame.
+    azimuth : float
+        The first arrival's direction, rad, map frame.
+    walls : list of Segment
+        Perceived walls (``p0``, ``p1``, ``normal``, ``direction``, ``length``).
+    first_onset : float
+        s.
+    later : list of (onset, azimuth_map[, level_db])
+        The later arrivals, s and rad.
+    c : float
+        m/s.
+    cfg : PhysicsConfig
+
+    Returns
+    -------
+    (ny, nx) array
+        The likelihood of the module's docstring, not normalised (0 where no
+        hypothesis holds): a product of the same kinds of factors as
+        :func:`~nlosloc.likelihood.physics.log_physics`' (with ``linear``), so
+        that the two weigh against each other.
+    """
+    A = np.asarray(origin, float)
+    X, Y = np.meshgrid(xs, ys)
+    tol = 3.0 * cfg.sigma_azimuth
+    # the cells each hypothesis could explain the first direction from (1-D from here on)
+    bearing = np.arctan2(Y - A[1], X - A[0])
+    cand = (np.abs(_wrap(bearing - azimuth)) < tol) & (np.hypot(X - A[0], Y - A[1]) > 0.2)
+    first_walls = [k for k, w in enumerate(walls) if from_wall(A, w, None, cfg, azimuth)]
+    for k in first_walls:
+        # x -> P -> A unfolds to A'_w -> x through P: from A'_w, x lies along the first
+        # direction mirrored in the wall (2 phi - azimuth, phi the wall's direction)
+        w = walls[k]
+        img, phi = _mirror(A, w), np.arctan2(w.direction[1], w.direction[0])
+        cand |= np.abs(_wrap(np.arctan2(Y - img[1], X - img[0]) - (2 * phi - azimuth))) < tol
+    shape, keep = X.shape, cand.ravel()
+    x, y = X.ravel()[keep], Y.ravel()[keep]
+    out = np.zeros(X.size)
+    if len(x):
+        out[keep] = _likelihood(A, azimuth, walls, first_walls, x, y, first_onset, later, c, cfg)
+    return out.reshape(shape)
+
+
+def _likelihood(A, azimuth, walls, first_walls, x, y, first_onset, later, c, cfg):
+    """The likelihood (linear, unnormalised) on cells ``x``, ``y`` (1-D)."""
+    lengths, bearings, valids = _speculars(A, walls, x, y, cfg)
+    blocked = crosses_walls(A[0], A[1], x, y, walls) if walls else np.zeros(x.shape, bool)
+    # (first-path length, its bearing, where it holds, the wall it takes or None)
+    hyps = [(np.hypot(x - A[0], y - A[1]), np.arctan2(y - A[1], x - A[0]), ~blocked, None)]
+    hyps += [(lengths[k], bearings[k], valids[k] & blocked, k) for k in first_walls]
+    # the paths a later arrival may have taken: each wall's specular, and the second-order
+    # ones (in a room often as strong as the first-order)
+    paths = [(lengths[k], bearings[k], valids[k], k) for k in range(len(walls))]
+    if later:
+        two = _second_order(A, walls, x, y, cfg, [a[1] for a in later])
+        paths += [(length, b, v, None) for length, b, v in two]
+    best = np.zeros(x.shape)
+    for l1, b1, ok, k in hyps:
+        i = np.flatnonzero(ok)
+        if len(i) == 0:
+            continue
+        s = np.exp(-0.5 * (_wrap(b1[i] - azimuth) / cfg.sigma_azimuth) ** 2)
+        s *= np.exp(-0.5 * (l1[i] / cfg.behind_edge_scale) ** 2)
+        for arrival in later:
+            dt, az = arrival[0] - first_onset, arrival[1]
+            match = np.full(len(i), cfg.unexplained)
+            for length, bearing, valid, w in paths:
+                if w is not None and w == k:
+                    continue
+                v = valid[i]
+                z_t = (dt - (length[i] - l1[i]) / c) / cfg.sigma_time
+                d_az = _wrap(bearing[i] - az) / cfg.sigma_azimuth
+                m = np.exp(-0.5 * z_t**2) * (
+                    cfg.azimuth_outlier + (1 - cfg.azimuth_outlier) * np.exp(-0.5 * d_az**2)
+                )
+                match = np.maximum(match, np.where(v, m, 0.0))
+            s *= match
+        best[i] = np.maximum(best[i], s)
+    return best

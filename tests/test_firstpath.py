@@ -1,0 +1,89 @@
+"""The first arrival as a wall's reflection or the direct sound (issue 13, section 1).
+
+Geometry worked by hand (mirror images), independent of the code under test: the array
+A = (0, 0), the target T = (3, 1) hidden by a short wall x = 1.5 (y from -1 to 1.2), in a
+room whose walls y = 2 and y = -2 the camera saw. The first arrival is T's reflection off
+y = 2: A mirrored is (0, 4), and T -> (0, 4) crosses y = 2 at P = (2, 2), so it comes from
+45 degrees, over L_1 = |T - (0, 4)| = sqrt(18). The next is the reflection off y = -2: A
+mirrored is (0, -4), L_2 = sqrt(34), crossing y = -2 at (1.2, -2), from atan2(-2, 1.2) =
+-59.04 degrees, (sqrt(34) - sqrt(18)) / c = 4.631 ms later.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+from nlosloc.likelihood.firstpath import log_first_path
+from nlosloc.likelihood.physics import PhysicsConfig
+
+C = 343.0
+CFG = PhysicsConfig()
+
+
+@dataclass
+class Seg:
+    p0: np.ndarray
+    p1: np.ndarray
+
+    @property
+    def direction(self):
+        d = self.p1 - self.p0
+        return d / np.hypot(*d)
+
+    @property
+    def length(self):
+        return float(np.hypot(*(self.p1 - self.p0)))
+
+    @property
+    def normal(self):  # to the right of p0 -> p1: the side the array saw
+        d = self.direction
+        return np.array([d[1], -d[0]])
+
+
+def seg(a, b):
+    return Seg(np.array(a, float), np.array(b, float))
+
+
+TOP = seg([-1.0, 2.0], [6.0, 2.0])
+BOTTOM = seg([6.0, -2.0], [-1.0, -2.0])
+SCREEN = seg([1.5, -1.0], [1.5, 1.2])
+WALLS = [TOP, BOTTOM, SCREEN]
+XS = np.arange(-0.5, 5.0, 0.05)
+YS = np.arange(-1.9, 3.5, 0.05)
+FIRST = np.deg2rad(45.0)
+SECOND = (np.sqrt(34.0) - np.sqrt(18.0)) / C, np.arctan2(-2.0, 1.2)
+
+
+def _at(field, x, y):
+    return field[int(round((y - YS[0]) / 0.05)), int(round((x - XS[0]) / 0.05))]
+
+
+def test_a_reflection_first_and_one_later_arrival_fix_the_target():
+    ll = log_first_path(XS, YS, [0.0, 0.0], FIRST, WALLS, 0.0, [SECOND], C, CFG)
+    iy, ix = np.unravel_index(int(np.argmax(ll)), ll.shape)
+    assert np.hypot(XS[ix] - 3.0, YS[iy] - 1.0) < 0.15
+    # along the mirrored ray, half a metre off the target, the time difference is off by
+    # (|x - A'_2| - |x - A'_1|) / c - 4.631 ms = 0.36 ms, 3.6 sigma: far less likely
+    assert _at(ll, 3.35, 0.65) < _at(ll, 3.0, 1.0) - 4.0
+
+
+def test_the_direction_alone_gives_the_mirrored_ray_and_the_direct_ray_in_view():
+    ll = log_first_path(XS, YS, [0.0, 0.0], FIRST, WALLS, 0.0, [], C, CFG)
+    floor = np.log(CFG.floor)
+    # the mirrored ray from P = (2, 2) toward -45 degrees: cells behind the screen
+    for x, y in ((2.5, 1.5), (3.0, 1.0), (3.5, 0.5)):
+        assert _at(ll, x, y) > np.log(0.5)
+    # the direct ray at 45 degrees: in view (nothing blocks it) up to the wall y = 2
+    assert _at(ll, 1.0, 1.0) > np.log(0.5)
+    # beyond the wall: neither direct (blocked) nor reflected (the wall's other side)
+    assert _at(ll, 3.0, 3.0) == pytest.approx(floor)
+    # a cell off both rays
+    assert _at(ll, 1.0, -1.0) == pytest.approx(floor)
+
+
+def test_a_cell_in_plain_view_is_not_explained_by_a_reflection():
+    """Without the screen, T's direct path is clear: the direct sound would come first, so
+    the reflected hypothesis does not hold there and the later arrival does not help it."""
+    ll = log_first_path(XS, YS, [0.0, 0.0], FIRST, [TOP, BOTTOM], 0.0, [SECOND], C, CFG)
+    assert _at(ll, 3.0, 1.0) == pytest.approx(np.log(CFG.floor))
