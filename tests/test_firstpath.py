@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from nlosloc.likelihood.firstpath import log_first_path
+from nlosloc.likelihood.firstpath import log_first_path, room_orientation, unseen_wall
 from nlosloc.likelihood.physics import PhysicsConfig
 
 C = 343.0
@@ -64,8 +64,9 @@ def test_a_reflection_first_and_one_later_arrival_fix_the_target():
     iy, ix = np.unravel_index(int(np.argmax(ll)), ll.shape)
     assert np.hypot(XS[ix] - 3.0, YS[iy] - 1.0) < 0.15
     # along the mirrored ray, half a metre off the target, the time difference is off by
-    # (|x - A'_2| - |x - A'_1|) / c - 4.631 ms = 0.36 ms, 3.6 sigma: far less likely
-    assert _at(ll, 3.35, 0.65) < _at(ll, 3.0, 1.0) - 4.0
+    # (|x - A'_2| - |x - A'_1|) / c - 4.631 ms = 0.36 ms, 3.6 sigma: no perceived path
+    # explains the second arrival there, at best a wall not seen (CFG.unseen_wall)
+    assert _at(ll, 3.35, 0.65) < _at(ll, 3.0, 1.0) + np.log(CFG.unseen_wall) + 0.05
 
 
 def test_the_direction_alone_gives_the_mirrored_ray_and_the_direct_ray_in_view():
@@ -87,3 +88,20 @@ def test_a_cell_in_plain_view_is_not_explained_by_a_reflection():
     the reflected hypothesis does not hold there and the later arrival does not help it."""
     ll = log_first_path(XS, YS, [0.0, 0.0], FIRST, [TOP, BOTTOM], 0.0, [SECOND], C, CFG)
     assert _at(ll, 3.0, 1.0) == pytest.approx(np.log(CFG.floor))
+
+
+def test_the_wall_not_seen_that_explains_an_arrival_is_the_mirror_wall():
+    """From A = (0, 0) an arrival from 45 degrees over 2 sqrt(2) m from the cell (2, 0) came
+    off the point (1, 1) of a wall y = 1 (eq. 2): at right angles to axis-aligned walls it
+    scores ``unseen_wall``; against walls at 30 degrees, the outlier part; a path shorter
+    than the cell's distance has no such wall."""
+    A = np.array([0.0, 0.0])
+    x, y, L = np.array([2.0]), np.array([0.0]), np.array([2.0 * np.sqrt(2.0)])
+    az = np.deg2rad(45.0)
+    assert unseen_wall(A, x, y, L, az, 0.0, CFG)[0] == pytest.approx(CFG.unseen_wall, rel=1e-6)
+    tilted = unseen_wall(A, x, y, L, az, np.deg2rad(30.0), CFG)[0]
+    assert tilted == pytest.approx(CFG.unseen_wall * CFG.azimuth_outlier, rel=1e-3)
+    assert unseen_wall(A, x, y, np.array([1.9]), az, 0.0, CFG)[0] == 0.0
+    # the seen walls' orientation modulo 90 degrees
+    assert room_orientation(WALLS) == pytest.approx(0.0, abs=1e-9)
+    assert room_orientation([]) is None

@@ -14,21 +14,30 @@ mirrored in it), the hypotheses for the first arrival are
   crosses w (within its extent and margins), the legs x -> P_w and P_w -> A
   crossing no other perceived wall, and the direct path blocked by a perceived
   wall (else it would come first);
-* reflected by a wall not seen: nothing locates the target (the floor).
+* reflected by a wall not seen (the camera sees a fraction of a room's
+  walls): then one of the next ``max_anchors`` arrivals, reflected by a
+  perceived wall, fixes the emission time in its place (the anchor), and the
+  other arrivals are timed from it.
 
-Each cell takes the hypothesis that holds there (they exclude one another,
-up to the rare cell with two; the larger counts). Its first arrival must
-come from the predicted direction (sigma ``sigma_azimuth``); the later
-arrivals j are scored as in :func:`~nlosloc.likelihood.physics.log_physics`
+Any arrival no perceived path explains, the first included, may have come off a
+wall not seen: :func:`unseen_wall` scores how well the one wall that would
+explain it, eq. (2), meets the seen walls at a right angle (rooms are mostly
+rectangular; Dokmanic et al., PNAS 2013, locate such walls from echoes).
+
+Each cell takes the hypothesis that explains the arrivals best (the larger
+likelihood counts). The anchor arrival must come from the predicted direction
+(sigma ``sigma_azimuth``); the other arrivals j are scored as in
+:func:`~nlosloc.likelihood.physics.log_physics`
 against the cell's other first- and second-order speculars (x -> w1 -> w2 -> A
 through the array mirrored twice), on the time difference
 
-    t_j - t_1 = (L_w(x) - L_1(x)) / c                                     (1)
+    t_j - t_a = (L_w(x) - L_a(x)) / c                                     (1)
 
-and the direction of P_w(x), with the floor ``unexplained`` for an arrival
-no path explains. The range along a ray comes from (1): no emission time is
-needed. A half-normal prior on L_1 (scale ``behind_edge_scale``) keeps cells
-the sound could hardly reach from weighing as much as near ones.
+(a the anchor, L_a its path's length) and the direction of P_w(x), with the
+floor ``unexplained`` for an arrival no path explains. The range along a ray
+comes from (1): no emission time is needed. A half-normal prior on L_a (scale
+``behind_edge_scale``) keeps cells the sound could hardly reach from weighing
+as much as near ones.
 """
 
 from __future__ import annotations
@@ -106,6 +115,54 @@ def _second_order(A, walls, x, y, cfg, directions):
     return out
 
 
+def room_orientation(walls) -> float | None:
+    """The walls' dominant orientation modulo 90 degrees, rad (None without walls).
+
+    The length-weighted circular mean of 4 phi over the walls' directions phi
+    (a room's walls meet at right angles: one angle says them all).
+    """
+    if not walls:
+        return None
+    phi = np.array([np.arctan2(w.direction[1], w.direction[0]) for w in walls])
+    weight = np.array([max(float(w.length), 1e-3) for w in walls])
+    return float(np.angle(np.sum(weight * np.exp(4j * phi))) / 4.0)
+
+
+def unseen_wall(A, x, y, length, azimuth: float, orientation, cfg) -> np.ndarray:
+    """How well a wall not seen explains an arrival over a path of ``length`` from each cell.
+
+    The arrival comes from ``azimuth`` (rad) over ``length`` (m, ``(N,)``, from the
+    emission time the anchor fixes). A single reflection point P = A + d u (u the
+    arrival's direction) makes d + |x - P| = length:
+
+        d = (length^2 - |x - A|^2) / (2 (length - u . (x - A)))                (2)
+
+    and the wall through P reflects it where its normal bisects P -> A and P -> x.
+    Any such wall explains the time and the direction; what tells is whether it
+    meets the seen walls at a right angle (``orientation``, :func:`room_orientation`):
+    ``cfg.unseen_wall`` times a robust Gaussian of the angle's offset from the
+    nearest multiple of 90 degrees (sigma ``cfg.sigma_wall_orientation``; without
+    seen walls, ``cfg.unseen_wall`` alone). 0 where no such point exists.
+    """
+    u = np.array([np.cos(azimuth), np.sin(azimuth)])
+    rx, ry = x - A[0], y - A[1]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        d = (length**2 - rx**2 - ry**2) / (2.0 * (length - (u[0] * rx + u[1] * ry)))
+    ok = np.isfinite(d) & (d > 0.2) & (d < length - 0.2) & (length > np.hypot(rx, ry) + 1e-3)
+    if orientation is None:
+        return np.where(ok, cfg.unseen_wall, 0.0)
+    vx, vy = rx - d * u[0], ry - d * u[1]  # P -> x
+    norm = np.hypot(vx, vy)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        nx, ny = vx / norm - u[0], vy / norm - u[1]  # the normal: P -> x and P -> A bisected
+    phi = np.arctan2(ny, nx) + np.pi / 2  # the wall's direction
+    off = (phi - orientation + np.pi / 4) % (np.pi / 2) - np.pi / 4
+    g = cfg.azimuth_outlier + (1 - cfg.azimuth_outlier) * np.exp(
+        -0.5 * (off / cfg.sigma_wall_orientation) ** 2
+    )
+    return np.where(ok, cfg.unseen_wall * g, 0.0)
+
+
 def log_first_path(xs, ys, origin, azimuth: float, walls, first_onset, later, c, cfg):
     """Log-likelihood over the grid of an event whose first arrival no edge explains.
 
@@ -148,58 +205,77 @@ def first_path_likelihood(xs, ys, origin, azimuth: float, walls, first_onset, la
     """
     A = np.asarray(origin, float)
     X, Y = np.meshgrid(xs, ys)
+    arrivals = [(float(first_onset), float(azimuth))] + [(float(a[0]), float(a[1])) for a in later]
+    # the anchors: (arrival, wall or None for the direct sound) whose path fixes the
+    # emission time; the first arrival direct or off a wall, a later one off a wall (the
+    # first then came off one not seen)
+    anchors = [(0, None)] + [
+        (j, k)
+        for j, (_, az) in enumerate(arrivals[: 1 + cfg.max_anchors])
+        for k, w in enumerate(walls)
+        if from_wall(A, w, None, cfg, az)
+    ]
+    # the cells each anchor could explain its arrival's direction from (1-D from here on)
     tol = 3.0 * cfg.sigma_azimuth
-    # the cells each hypothesis could explain the first direction from (1-D from here on)
     bearing = np.arctan2(Y - A[1], X - A[0])
     cand = (np.abs(_wrap(bearing - azimuth)) < tol) & (np.hypot(X - A[0], Y - A[1]) > 0.2)
-    first_walls = [k for k, w in enumerate(walls) if from_wall(A, w, None, cfg, azimuth)]
-    for k in first_walls:
-        # x -> P -> A unfolds to A'_w -> x through P: from A'_w, x lies along the first
+    for j, k in anchors[1:]:
+        # x -> P -> A unfolds to A'_w -> x through P: from A'_w, x lies along the arrival's
         # direction mirrored in the wall (2 phi - azimuth, phi the wall's direction)
         w = walls[k]
         img, phi = _mirror(A, w), np.arctan2(w.direction[1], w.direction[0])
-        cand |= np.abs(_wrap(np.arctan2(Y - img[1], X - img[0]) - (2 * phi - azimuth))) < tol
+        to_x = np.arctan2(Y - img[1], X - img[0])
+        cand |= np.abs(_wrap(to_x - (2 * phi - arrivals[j][1]))) < tol
     shape, keep = X.shape, cand.ravel()
     x, y = X.ravel()[keep], Y.ravel()[keep]
     out = np.zeros(X.size)
     if len(x):
-        out[keep] = _likelihood(A, azimuth, walls, first_walls, x, y, first_onset, later, c, cfg)
+        out[keep] = _likelihood(A, arrivals, walls, anchors, x, y, c, cfg)
     return out.reshape(shape)
 
 
-def _likelihood(A, azimuth, walls, first_walls, x, y, first_onset, later, c, cfg):
-    """The likelihood (linear, unnormalised) on cells ``x``, ``y`` (1-D)."""
+def _likelihood(A, arrivals, walls, anchors, x, y, c, cfg):
+    """The likelihood (linear, unnormalised) on cells ``x``, ``y`` (1-D), over the anchors."""
     lengths, bearings, valids = _speculars(A, walls, x, y, cfg)
     blocked = crosses_walls(A[0], A[1], x, y, walls) if walls else np.zeros(x.shape, bool)
-    # (first-path length, its bearing, where it holds, the wall it takes or None)
-    hyps = [(np.hypot(x - A[0], y - A[1]), np.arctan2(y - A[1], x - A[0]), ~blocked, None)]
-    hyps += [(lengths[k], bearings[k], valids[k] & blocked, k) for k in first_walls]
-    # the paths a later arrival may have taken: each wall's specular, and the second-order
-    # ones (in a room often as strong as the first-order)
+    # the paths an arrival may have taken: each wall's specular, and the second-order ones
+    # (in a room often as strong as the first-order)
     paths = [(lengths[k], bearings[k], valids[k], k) for k in range(len(walls))]
-    if later:
-        two = _second_order(A, walls, x, y, cfg, [a[1] for a in later])
+    if len(arrivals) > 1:
+        two = _second_order(A, walls, x, y, cfg, [a[1] for a in arrivals[1:]])
         paths += [(length, b, v, None) for length, b, v in two]
+    orientation = room_orientation(walls)
     best = np.zeros(x.shape)
-    for l1, b1, ok, k in hyps:
+    for j, k in anchors:
+        if k is None:  # the direct sound, first
+            l_a, b_a, ok = np.hypot(x - A[0], y - A[1]), np.arctan2(y - A[1], x - A[0]), ~blocked
+        else:  # off wall k (the direct path blocked, else the direct sound comes first)
+            l_a, b_a, ok = lengths[k], bearings[k], valids[k] & blocked
         i = np.flatnonzero(ok)
         if len(i) == 0:
             continue
-        s = np.exp(-0.5 * (_wrap(b1[i] - azimuth) / cfg.sigma_azimuth) ** 2)
-        s *= np.exp(-0.5 * (l1[i] / cfg.behind_edge_scale) ** 2)
-        for arrival in later:
-            dt, az = arrival[0] - first_onset, arrival[1]
-            match = np.full(len(i), cfg.unexplained)
-            for length, bearing, valid, w in paths:
-                if w is not None and w == k:
-                    continue
-                v = valid[i]
-                z_t = (dt - (length[i] - l1[i]) / c) / cfg.sigma_time
-                d_az = _wrap(bearing[i] - az) / cfg.sigma_azimuth
-                m = np.exp(-0.5 * z_t**2) * (
-                    cfg.azimuth_outlier + (1 - cfg.azimuth_outlier) * np.exp(-0.5 * d_az**2)
-                )
-                match = np.maximum(match, np.where(v, m, 0.0))
+        t_a, az_a = arrivals[j]
+        s = np.exp(-0.5 * (_wrap(b_a[i] - az_a) / cfg.sigma_azimuth) ** 2)
+        # the range prior on the path the anchor's arrival took
+        s *= np.exp(-0.5 * (l_a[i] / cfg.behind_edge_scale) ** 2)
+        for m, (t_m, az_m) in enumerate(arrivals):
+            if m == j:
+                continue
+            # an arrival no perceived path explains: by a wall not seen, or none
+            l_m = l_a[i] + c * (t_m - t_a)
+            match = np.maximum(
+                cfg.unexplained, unseen_wall(A, x[i], y[i], l_m, az_m, orientation, cfg)
+            )
+            if m > 0 or j == 0:  # (a later anchor: the first came by a wall not seen)
+                for length, bearing, valid, w in paths:
+                    if w is not None and w == k:
+                        continue
+                    z_t = (t_m - t_a - (length[i] - l_a[i]) / c) / cfg.sigma_time
+                    d_az = _wrap(bearing[i] - az_m) / cfg.sigma_azimuth
+                    mm = np.exp(-0.5 * z_t**2) * (
+                        cfg.azimuth_outlier + (1 - cfg.azimuth_outlier) * np.exp(-0.5 * d_az**2)
+                    )
+                    match = np.maximum(match, np.where(valid[i], mm, 0.0))
             s *= match
         best[i] = np.maximum(best[i], s)
     return best

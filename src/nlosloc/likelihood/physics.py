@@ -90,6 +90,16 @@ class PhysicsConfig:
         An arrival this much stronger than the first (dB) is not the diffracted
         wave reflected off a wall (whose level is at most the first's, less the
         reflection and the longer path, plus a margin for overlapping arrivals).
+    unseen_wall : float
+        Likelihood of an arrival explained by a wall not seen that meets the seen
+        ones at right angles (:func:`~nlosloc.likelihood.firstpath.unseen_wall`;
+        below a perceived path's match, which tells the time and direction too).
+    sigma_wall_orientation : float
+        Of that wall's angle to the seen walls' (modulo 90 degrees), rad.
+    max_anchors : int
+        Later arrivals (the earliest) each tried as the one whose wall reflection
+        fixes the emission time, the first having come off a wall not seen
+        (:mod:`~nlosloc.likelihood.firstpath`).
     specular2_min_db : float
         An arrival weaker than the first by more than this (dB) is not a
         second-order specular: that path is not diffracted, so it loses to the
@@ -107,12 +117,18 @@ class PhysicsConfig:
     behind_edge_scale: float = 6.0
     edge_wall_max_db: float = 6.0
     specular2_min_db: float = -6.0
+    max_anchors: int = 3
+    unseen_wall: float = 0.1
+    sigma_wall_orientation: float = np.deg2rad(3.0)
 
     def __post_init__(self):
         require_positive(self, "sigma_time", "sigma_azimuth", "sigma_loss", "floor")
-        require_positive(self, "unexplained", "behind_edge_scale")
+        require_positive(self, "unexplained", "behind_edge_scale", "unseen_wall")
+        require_positive(self, "sigma_wall_orientation")
         require_finite(self, "azimuth_outlier", "wall_margin", "edge_wall_max_db")
         require_finite(self, "specular2_min_db")
+        if not (isinstance(self.max_anchors, int) and self.max_anchors >= 0):
+            raise ConfigError("max_anchors: expected a whole number >= 0")
         if not self.floor < 1 or not 0 <= self.azimuth_outlier < 1:
             raise ConfigError("floor and azimuth_outlier: expected values in [0, 1)")
 
