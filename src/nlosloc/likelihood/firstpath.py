@@ -80,14 +80,18 @@ def _speculars(A, walls, x, y, cfg):
     return lengths, bearings, valids
 
 
-def _second_order(A, walls, x, y, cfg, directions):
+def _second_order(A, walls, x, y, cfg, directions, gates=(), reach=0.0):
     """Second-order speculars x -> w1 -> w2 -> A for cells ``x``, ``y`` (1-D).
 
     Through the array mirrored in w2 and then in w1 (A''): L = |x - A''|; both
     reflection points on their walls (with margins), no leg crossing another
     wall. Only pairs whose last wall w2 some direction of ``directions`` (rad)
-    meets are formed (such a path arrives from w2). Returns a list of
-    ``(L, bearing, valid)`` of ``(N,)`` arrays.
+    meets are formed (such a path arrives from w2). With ``gates`` (each
+    ``(cells, L_a, extra)``: cell indices, the anchor's path lengths on them,
+    m, and the path lengths after it that arrivals ask, m), a path is checked
+    only on the cells where it is within ``reach`` (m) of one (elsewhere it
+    could explain nothing: invalid). Returns a list of ``(L, bearing, valid)`` of
+    ``(N,)`` arrays.
     """
     out = []
     for j, w2 in enumerate(walls):
@@ -100,18 +104,31 @@ def _second_order(A, walls, x, y, cfg, directions):
             if i == j or (a1 - w1.p0) @ w1.normal <= 0:
                 continue
             a2 = _mirror(a1, w1)
-            rest = [w for k, w in enumerate(walls) if k not in (i, j)]
-            p1x, p1y, ok = _crossing(w1, None, cfg, x, y, a2[0], a2[1])
-            p2x, p2y, ok2 = _crossing(w2, None, cfg, p1x, p1y, a1[0], a1[1])
-            ok &= ok2 & ((x - w1.p0[0]) * w1.normal[0] + (y - w1.p0[1]) * w1.normal[1] > 0)
-            if rest and ok.any():
-                v = np.flatnonzero(ok)
-                ok[v] = ~(
-                    crosses_walls(x[v], y[v], p1x[v], p1y[v], rest)
-                    | crosses_walls(p1x[v], p1y[v], p2x[v], p2y[v], rest)
-                    | crosses_walls(p2x[v], p2y[v], A[0], A[1], rest)
-                )
-            out.append((np.hypot(a2[0] - x, a2[1] - y), np.arctan2(p2y - A[1], p2x - A[0]), ok))
+            length = np.hypot(a2[0] - x, a2[1] - y)
+            v = np.arange(len(x))
+            if gates:
+                near = np.zeros(len(x), bool)
+                for cells, l_a, extra in gates:
+                    off = (length[cells] - l_a)[:, None] - np.asarray(extra)[None, :]
+                    near[cells[np.any(np.abs(off) < reach, axis=1)]] = True
+                v = np.flatnonzero(near)
+            ok, bearing = np.zeros(len(x), bool), np.zeros(len(x))
+            if len(v):
+                rest = [w for k, w in enumerate(walls) if k not in (i, j)]
+                xv, yv = x[v], y[v]
+                p1x, p1y, okv = _crossing(w1, None, cfg, xv, yv, a2[0], a2[1])
+                p2x, p2y, ok2 = _crossing(w2, None, cfg, p1x, p1y, a1[0], a1[1])
+                okv &= ok2 & ((xv - w1.p0[0]) * w1.normal[0] + (yv - w1.p0[1]) * w1.normal[1] > 0)
+                if rest and okv.any():
+                    u = np.flatnonzero(okv)
+                    okv[u] = ~(
+                        crosses_walls(xv[u], yv[u], p1x[u], p1y[u], rest)
+                        | crosses_walls(p1x[u], p1y[u], p2x[u], p2y[u], rest)
+                        | crosses_walls(p2x[u], p2y[u], A[0], A[1], rest)
+                    )
+                ok[v] = okv
+                bearing[v] = np.arctan2(p2y - A[1], p2x - A[0])
+            out.append((length, bearing, ok))
     return out
 
 
@@ -238,31 +255,41 @@ def _likelihood(A, arrivals, walls, anchors, x, y, c, cfg):
     """The likelihood (linear, unnormalised) on cells ``x``, ``y`` (1-D), over the anchors."""
     lengths, bearings, valids = _speculars(A, walls, x, y, cfg)
     blocked = crosses_walls(A[0], A[1], x, y, walls) if walls else np.zeros(x.shape, bool)
+    reach = 6.0 * cfg.sigma_time * c  # (a path more than 6 sigma off in delay explains nothing)
+    # each anchor: its path's length, and the cells from which it comes from its arrival's
+    # direction (the direct sound first, or off wall k with the direct path blocked)
+    hyps = []
+    for j, k in anchors:
+        if k is None:
+            l_a, b_a, ok = np.hypot(x - A[0], y - A[1]), np.arctan2(y - A[1], x - A[0]), ~blocked
+        else:
+            l_a, b_a, ok = lengths[k], bearings[k], valids[k] & blocked
+        d_a = _wrap(b_a - arrivals[j][1]) / cfg.sigma_azimuth
+        i = np.flatnonzero(ok & (np.abs(d_a) < 3.0))
+        if len(i):
+            hyps.append((j, k, i, l_a[i], d_a[i]))
     # the paths an arrival may have taken: each wall's specular, and the second-order ones
-    # (in a room often as strong as the first-order)
+    # (in a room often as strong as the first-order), checked where they could explain one
     paths = [(lengths[k], bearings[k], valids[k], k) for k in range(len(walls))]
-    if len(arrivals) > 1:
-        two = _second_order(A, walls, x, y, cfg, [a[1] for a in arrivals[1:]])
+    if len(arrivals) > 1 and hyps:
+        gates = [
+            (i, l_a, [c * (t - arrivals[j][0]) for m, (t, _) in enumerate(arrivals) if m != j])
+            for j, _, i, l_a, _ in hyps
+        ]
+        two = _second_order(A, walls, x, y, cfg, [a[1] for a in arrivals[1:]], gates, reach)
         paths += [(length, b, v, None) for length, b, v in two]
     orientation = room_orientation(walls)
     best = np.zeros(x.shape)
-    for j, k in anchors:
-        if k is None:  # the direct sound, first
-            l_a, b_a, ok = np.hypot(x - A[0], y - A[1]), np.arctan2(y - A[1], x - A[0]), ~blocked
-        else:  # off wall k (the direct path blocked, else the direct sound comes first)
-            l_a, b_a, ok = lengths[k], bearings[k], valids[k] & blocked
-        i = np.flatnonzero(ok)
-        if len(i) == 0:
-            continue
-        t_a, az_a = arrivals[j]
-        s = np.exp(-0.5 * (_wrap(b_a[i] - az_a) / cfg.sigma_azimuth) ** 2)
+    for j, k, i, l_a, d_a in hyps:
+        t_a = arrivals[j][0]
+        s = np.exp(-0.5 * d_a**2)
         # the range prior on the path the anchor's arrival took
-        s *= np.exp(-0.5 * (l_a[i] / cfg.behind_edge_scale) ** 2)
+        s *= np.exp(-0.5 * (l_a / cfg.behind_edge_scale) ** 2)
         for m, (t_m, az_m) in enumerate(arrivals):
             if m == j:
                 continue
             # an arrival no perceived path explains: by a wall not seen, or none
-            l_m = l_a[i] + c * (t_m - t_a)
+            l_m = l_a + c * (t_m - t_a)
             match = np.maximum(
                 cfg.unexplained, unseen_wall(A, x[i], y[i], l_m, az_m, orientation, cfg)
             )
@@ -270,12 +297,17 @@ def _likelihood(A, arrivals, walls, anchors, x, y, c, cfg):
                 for length, bearing, valid, w in paths:
                     if w is not None and w == k:
                         continue
-                    z_t = (t_m - t_a - (length[i] - l_a[i]) / c) / cfg.sigma_time
-                    d_az = _wrap(bearing[i] - az_m) / cfg.sigma_azimuth
-                    mm = np.exp(-0.5 * z_t**2) * (
-                        cfg.azimuth_outlier + (1 - cfg.azimuth_outlier) * np.exp(-0.5 * d_az**2)
-                    )
-                    match = np.maximum(match, np.where(valid[i], mm, 0.0))
+                    # eq. 1: the delay after the anchor, in metres of path
+                    off = length[i] - l_m
+                    near = np.flatnonzero((np.abs(off) < reach) & valid[i])
+                    if len(near) == 0:
+                        continue
+                    z_t = off[near] / (c * cfg.sigma_time)
+                    d_az = _wrap(bearing[i[near]] - az_m) / cfg.sigma_azimuth
+                    # the direction's robust mixture, as log_physics'
+                    o = cfg.azimuth_outlier
+                    mm = np.exp(-0.5 * z_t**2) * (o + (1 - o) * np.exp(-0.5 * d_az**2))
+                    match[near] = np.maximum(match[near], mm)
             s *= match
         best[i] = np.maximum(best[i], s)
     return best
