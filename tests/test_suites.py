@@ -345,3 +345,24 @@ def test_estimates_outside_the_room_are_counted():
         e["outside"] = out
     s = summarize([rows])["suites"]["rooms"]["methods"]["physics"]
     assert s["outside_fraction"] == pytest.approx(1 / 3)
+
+
+def test_viewpoints_are_counted_from_the_places_the_clicks_were_heard():
+    """A click 0.25 m or more from every earlier viewpoint is a new one; the summary bins the
+    errors by that count (issue 13, section 7)."""
+    from nlosloc.bench.suites import _viewpoints
+
+    assert _viewpoints([[0, 0], [0.1, 0], [0.3, 0], [0.31, 0.0], [1, 1], [0.0, 0.05]]) == [
+        1,
+        1,
+        2,
+        2,
+        3,
+        3,
+    ]
+    res = [_fake("corridor", "physics", [2.0, 1.0, 0.5, 0.2, 0.1], [False] * 5, [30.0] * 5, 5)]
+    for e, v in zip(res[0]["events"], [1, 1, 2, 3, 5], strict=True):
+        e["viewpoints"] = v
+    bins = summarize(res)["suites"]["corridor"]["methods"]["physics"]["by_viewpoints"]
+    assert [b["n"] for b in bins] == [2, 1, 1, 1]
+    assert [b["median_m"] for b in bins] == pytest.approx([1.5, 0.5, 0.2, 0.1])

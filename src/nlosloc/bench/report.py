@@ -88,6 +88,7 @@ def summarize(
     results: list[dict],
     angle_bins=(-90.0, 0.0, 20.0, 40.0, 60.0, 90.0),
     snr_bins=(0.0, 15.0, 20.0, 25.0, 30.0, 60.0),
+    view_bins=(1, 2, 3, 4, 1000),
 ) -> dict:
     """Accuracy per suite and method, decisions, direction finding and time per stage.
 
@@ -97,6 +98,8 @@ def summarize(
         What :func:`nlosloc.bench.suites.run_case` returned for each case.
     angle_bins, snr_bins : sequences of float
         Bin edges of the NLOS angle (deg) and first-arrival SNR (dB).
+    view_bins : sequence of int
+        Bin edges of the number of viewpoints the clicks so far were heard from.
 
     Returns
     -------
@@ -141,6 +144,9 @@ def summarize(
                 ),
                 "by_snr": _binned(
                     [e for e in rows if np.isfinite(e["snr_db"])], "snr_db", snr_bins
+                ),
+                "by_viewpoints": _binned(
+                    [e for e in rows if e.get("viewpoints")], "viewpoints", view_bins
                 ),
             }
         ref = [e for r in rs for e in r["events"] if e["method"] == methods[0]]

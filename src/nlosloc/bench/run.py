@@ -190,16 +190,23 @@ def tables(part: str, res) -> list:
                 bins = mv["by_nlos_angle"]
                 if any(b["n"] for b in bins):
                     angle.append((name, m, *(_cell(b) for b in bins)))
-        snr = []
+        snr, moving = [], []
         for name, v in s["suites"].items():
             for m, mv in v["methods"].items():
                 if any(b["n"] for b in mv["by_snr"]):
                     snr.append((name, m, *(_cell(b) for b in mv["by_snr"])))
-        heads, sheads = [], []
+                views = mv.get("by_viewpoints", [])
+                if sum(b["n"] for b in views[1:]):  # (a suite heard from more than one place)
+                    moving.append((name, m, *(_cell(b) for b in views)))
+        heads, sheads, vheads = [], [], []
         for v in s["suites"].values():
             for mv in v["methods"].values():
                 heads = [f"{b['lo']:.0f}..{b['hi']:.0f} deg" for b in mv["by_nlos_angle"]]
                 sheads = [f"{b['lo']:.0f}..{b['hi']:.0f} dB" for b in mv["by_snr"]]
+                vheads = [
+                    f"{b['lo']}" if b["hi"] == b["lo"] + 1 else f"{b['lo']}+"
+                    for b in mv.get("by_viewpoints", [])
+                ]
                 break
             break
         acc = accuracy_rows(s)
@@ -215,6 +222,11 @@ def tables(part: str, res) -> list:
                 "median error (m, n) against the first arrival's SNR",
                 ("suite", "method", *sheads),
                 snr,
+            ),
+            (
+                "median error (m, n) against the viewpoints heard from so far",
+                ("suite", "method", *vheads),
+                moving,
             ),
             ("direction of arrival beside the Cramér–Rao bound", DOA_COLUMNS, doa_rows(s)),
             ("first arrivals against the true paths", ARRIVAL_COLUMNS, arrival_rows(s)),

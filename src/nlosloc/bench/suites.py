@@ -414,7 +414,8 @@ def run_case(case: Case, methods=None, doa: bool = True) -> dict:
         }
         if analyses is None:
             analyses = [_analysis(e) for e in res.events]
-        for e in res.events:
+        views = _viewpoints([session.pose_at(e.t)[:2] for e in res.events])
+        for e, view in zip(res.events, views, strict=True):
             k = _truth_of(truths, e.t)
             tr = truths[k] if k is not None else None
             an = _analysis(e)
@@ -429,6 +430,7 @@ def run_case(case: Case, methods=None, doa: bool = True) -> dict:
                     "nlos_angle_deg": tr.nlos_angle_deg if tr else float("nan"),
                     "snr_db": float(an.first.snr_db) if an.first is not None else float("nan"),
                     "outside": _outside(recording, e.x, e.y),
+                    "viewpoints": view,
                 }
             )
     return {
@@ -442,6 +444,21 @@ def run_case(case: Case, methods=None, doa: bool = True) -> dict:
         "meta": recording.meta,
         "simulate_s": sim_s,
     }
+
+
+def _viewpoints(positions, spacing: float = 0.25) -> list[int]:
+    """Per event, how many distinct places the robot heard the session's clicks from so far.
+
+    A click heard ``spacing`` m or more from every earlier viewpoint is a new one.
+    """
+    seen: list[np.ndarray] = []
+    out = []
+    for p in positions:
+        p = np.asarray(p, float)
+        if all(np.hypot(*(p - q)) >= spacing for q in seen):
+            seen.append(p)
+        out.append(len(seen))
+    return out
 
 
 def _outside(recording: Recording, x: float, y: float) -> bool | None:

@@ -111,8 +111,8 @@ class Estimate:
     cov: np.ndarray
     modes: tuple[Mode, ...]
     entropy: float
-    point: np.ndarray | None = None
-    point_cov: np.ndarray | None = None
+    point: np.ndarray
+    point_cov: np.ndarray
 
 
 @dataclass(frozen=True)
