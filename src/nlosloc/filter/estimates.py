@@ -239,17 +239,19 @@ def modes(
         dx = (ix - rx[j]) * g.resolution
         dy = (iy - ry[j]) * g.resolution
         # mu = E[d] + root; Sigma = E[d d^T] - E[d] E[d]^T
-        ex, ey = (wj @ dx) / m, (wj @ dy) / m
-        sxx = (wj @ (dx * dx)) / m - ex * ex
-        sxy = (wj @ (dx * dy)) / m - ex * ey
-        syy = (wj @ (dy * dy)) / m - ey * ey
+        # (sums of products by numpy's pairwise summation, not BLAS: the same figures in
+        # any process, whatever its BLAS threads)
+        ex, ey = _dot(wj, dx) / m, _dot(wj, dy) / m
+        sxx = _dot(wj, dx * dx) / m - ex * ex
+        sxy = _dot(wj, dx * dy) / m - ex * ey
+        syy = _dot(wj, dy * dy) / m - ey * ey
         pos = np.array([g.xs[rx[j]], g.ys[ry[j]]])
         # the core: the mode's cells whose smoothed density is near its peak's
         near = s.ravel()[cells] >= core * s.ravel()[roots[j]]
         wc = (
             wj[near] / wj[near].sum() if wj[near].sum() > 0 else np.full(near.sum(), 1 / near.sum())
         )
-        core_xy = pos + np.array([wc @ dx[near], wc @ dy[near]])
+        core_xy = pos + np.array([_dot(wc, dx[near]), _dot(wc, dy[near])])
         out.append(
             Mode(
                 position=pos,
@@ -261,6 +263,11 @@ def modes(
             )
         )
     return out
+
+
+def _dot(a: np.ndarray, b: np.ndarray) -> float:
+    """sum_i a_i b_i by pairwise summation (deterministic, unlike a threaded BLAS dot)."""
+    return float(np.sum(a * b))
 
 
 def _merge(label: np.ndarray, s: np.ndarray, peak: np.ndarray, saddle: float) -> np.ndarray:
