@@ -12,7 +12,6 @@ The bound is what it costs today, some three times the target (BENCHMARKS.md, is
 from dataclasses import dataclass
 
 import numpy as np
-import pytest
 
 from nlosloc.likelihood.firstpath import log_first_path
 from nlosloc.likelihood.physics import PhysicsConfig
