@@ -300,8 +300,14 @@ def _merge(label: np.ndarray, s: np.ndarray, peak: np.ndarray, saddle: float) ->
     uniq, inv = np.unique(keys, return_inverse=True)
     best = np.full(len(uniq), -np.inf)
     np.maximum.at(best, inv, vals)
-    parent = np.arange(n_lab)
-    height = np.asarray(peak, dtype=float).copy()
+    height = np.asarray(peak, dtype=float)
+    a_lab, b_lab = uniq // n_lab, uniq % n_lab
+    # a pass below saddle x the lower of the two basins' own peaks never merges them (a
+    # mode's peak only grows as it merges): only the others are walked, highest first
+    cand = np.flatnonzero(best >= saddle * np.minimum(height[a_lab], height[b_lab]))
+    cand = cand[np.argsort(-best[cand], kind="stable")]
+    parent = list(range(n_lab))
+    h = height.tolist()
 
     def find(i: int) -> int:
         while parent[i] != i:
@@ -309,11 +315,18 @@ def _merge(label: np.ndarray, s: np.ndarray, peak: np.ndarray, saddle: float) ->
             i = parent[i]
         return i
 
-    for k in np.argsort(-best, kind="stable"):
-        ra, rb = find(int(uniq[k] // n_lab)), find(int(uniq[k] % n_lab))
-        if ra == rb or best[k] < saddle * min(height[ra], height[rb]):
+    for ia, ib, v in zip(
+        a_lab[cand].tolist(), b_lab[cand].tolist(), best[cand].tolist(), strict=True
+    ):
+        ra, rb = find(ia), find(ib)
+        if ra == rb or v < saddle * min(h[ra], h[rb]):
             continue
-        hi_r, lo_r = (ra, rb) if height[ra] >= height[rb] else (rb, ra)
+        hi_r, lo_r = (ra, rb) if h[ra] >= h[rb] else (rb, ra)
         parent[lo_r] = hi_r
-    roots = np.array([find(i) for i in range(n_lab)])
+    roots = np.array(parent)
+    while True:  # pointer jumping to each label's root
+        nxt = roots[roots]
+        if np.array_equal(nxt, roots):
+            break
+        roots = nxt
     return roots[label]
