@@ -283,3 +283,23 @@ def test_wall_then_edge_level_is_btm_of_the_image_over_btm_of_the_cell(wedge_ang
         h = btm_transfer_function(g, freqs, C, duration=0.01, step=5e-6)
         level[name] = np.mean(20 * np.log10(np.abs(h)))
     assert got == pytest.approx(level["image"] - level["cell"], abs=0.2)
+
+
+def test_a_later_arrival_diffracted_by_another_edge_is_explained_where_it_fits():
+    """A second edge E2 = (7.5, 1.5) in the array's view (a pillar's corner): T's sound
+    diffracted by it arrives from E2's bearing atan2(0.5, 5.5) = 5.19 degrees,
+    (|T - E2| + |E2 - A| - |T - E| - |E - A|) / c = (3.536 + 5.523 - 3.162 - 4.123) / c
+    = 5.17 ms after the first (worked by hand). Without E2 that arrival is unexplained at
+    every cell alike; with it, T explains it and the cell (5, 5), whose path by E2 is
+    |x - E2| - |x - E| = 4.301 - 3.162 m, 0.77 m longer than T's (2.2 ms), does not."""
+    E2 = np.array([7.5, 1.5])
+    dt = (np.hypot(*(T - E2)) + np.hypot(*(E2 - A)) - np.hypot(*(T - E)) - np.hypot(*(E - A))) / C
+    assert dt == pytest.approx(5.17e-3, abs=0.01e-3)
+    az2 = float(np.arctan2(0.5, 5.5))
+    walls = [INNER, FLOOR, FAR]
+    args = (XS, YS, A, EDGE, walls, 0.0, [(dt, az2)], None, (500, 4000), C)
+    without = log_physics(*args)
+    with_e2 = log_physics(*args, other_edges=[E2])
+    off = (5.0, 5.0)
+    assert abs(_at(without, *T) - _at(without, *off)) < 0.5
+    assert _at(with_e2, *T) - _at(with_e2, *off) > 3.0

@@ -247,6 +247,7 @@ class PhysicsModel:
             self.physics,
             corner_weight=edges[k].corner_weight,
             parts=True,
+            other_edges=[e.point for e in obs.edges],
         )
         if "corner" in each:
             w = self.corner_weight(edges[k].corner_weight, each, belief)

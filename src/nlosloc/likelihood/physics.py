@@ -49,6 +49,7 @@ import numpy as np
 from nlosloc.configfile import ConfigError, require_finite, require_positive
 from nlosloc.likelihood.level import HYPOTHESES, loss_paths, predicted_loss, wedge_hypotheses
 from nlosloc.likelihood.paths import (
+    PredictedPath,
     crosses_walls,
     from_wall,
     nlos_angle,
@@ -147,6 +148,7 @@ def log_physics(
     cfg: PhysicsConfig | None = None,
     corner_weight: float = 0.5,
     parts: bool = False,
+    other_edges=(),
 ):
     """Log-likelihood of the physics model over the grid.
 
@@ -176,6 +178,9 @@ def log_physics(
         from one side (:func:`wedge_hypotheses`); the thin end gets the rest.
     parts : bool
         Also return the likelihood under each hypothesis alone.
+    other_edges : sequence of (2,) arrays
+        The other perceived edges' points, m: a later arrival may be the sound
+        diffracted by one of them (a doorway's other jamb, a pillar's other side).
 
     Returns
     -------
@@ -233,6 +238,15 @@ def log_physics(
             if w1 is not w2:
                 rest = [o for o in walls if o is not w1 and o is not w2]
                 entries += second_order_paths(w1, w2, A, E, X, Y, l_d, c, cfg, rest, dts)
+    # diffracted by another edge, x -> E2 -> A: from E2's direction, where both legs are clear
+    for E2 in other_edges:
+        E2 = np.asarray(E2, float)
+        if np.hypot(*(E2 - E)) < 0.2 or crosses_walls(E2[0], E2[1], A[0], A[1], walls):
+            continue
+        l_2 = np.hypot(X - E2[0], Y - E2[1]) + float(np.hypot(*(E2 - A)))
+        clear = ~crosses_walls(X, Y, E2[0], E2[1], walls)
+        az2 = float(np.arctan2(*(E2 - A)[::-1]))
+        entries.append(PredictedPath((l_2 - l_d) / c, az2, clear, None, "edge-2"))
     # the measured loss compares the first arrival with the strongest later one: its level
     # is predicted from the path that explains that arrival best (any arrival, when the
     # levels are not given)
