@@ -12,9 +12,11 @@ came by) and each perceived wall w (A'_w the array mirrored in it):
   where x -> A'_w crosses w, i.e. from the direction of P_w(x) seen from A;
 * the other predicted paths: off a wall and then through the edge (from the
   cell's image x'_w, arriving from the edge's direction), through the edge
-  and then off a wall (the same from every cell), and second-order speculars
+  and then off a wall (the same from every cell), second-order speculars
   x -> w1 -> w2 -> A (through A mirrored twice; in a corridor often the
-  strongest later arrival, being undiffracted);
+  strongest later arrival, being undiffracted), and the diffraction by each
+  other perceived edge E2, x -> E2 -> A (a doorway's other jamb, a pillar's
+  other side), from E2's direction where both legs are clear;
 * each later arrival j is scored against every predicted path on the
   time difference t_j - t_1 = (L_r - L_d) / c (no emission time needed) and
   on its direction; the best assignment counts, with a floor for arrivals no
