@@ -9,38 +9,20 @@ six walls, four arrivals (so every anchor and every second-order pair is tried),
 The bound is what it costs today, some three times the target (BENCHMARKS.md, issue 13).
 """
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from nlosloc.likelihood.firstpath import log_first_path
 from nlosloc.likelihood.physics import PhysicsConfig
+from nlosloc.perception.segments import Segment
 
 C = 343.0
 
 
-@dataclass
-class Seg:
-    p0: np.ndarray
-    p1: np.ndarray
-
-    @property
-    def direction(self):
-        d = self.p1 - self.p0
-        return d / np.hypot(*d)
-
-    @property
-    def length(self):
-        return float(np.hypot(*(self.p1 - self.p0)))
-
-    @property
-    def normal(self):
-        d = self.direction
-        return np.array([d[1], -d[0]])
-
-
 def seg(a, b):
-    return Seg(np.array(a, float), np.array(b, float))
+    """A perceived wall from ``a`` to ``b``, seen from its right (its normal points there)."""
+    p0, p1 = np.array(a, float), np.array(b, float)
+    d = (p1 - p0) / np.hypot(*(p1 - p0))
+    return Segment(p0, p1, np.array([d[1], -d[0]]), 2, 0.0)
 
 
 # an L-shaped room's outline, counter-clockwise seen from inside (normals inward)

@@ -9,40 +9,22 @@ mirrored is (0, -4), L_2 = sqrt(34), crossing y = -2 at (1.2, -2), from atan2(-2
 -59.04 degrees, (sqrt(34) - sqrt(18)) / c = 4.631 ms later.
 """
 
-from dataclasses import dataclass
-
 import numpy as np
 import pytest
 
 from nlosloc.likelihood.firstpath import log_first_path, room_orientation, unseen_wall
 from nlosloc.likelihood.physics import PhysicsConfig
+from nlosloc.perception.segments import Segment
 
 C = 343.0
 CFG = PhysicsConfig()
 
 
-@dataclass
-class Seg:
-    p0: np.ndarray
-    p1: np.ndarray
-
-    @property
-    def direction(self):
-        d = self.p1 - self.p0
-        return d / np.hypot(*d)
-
-    @property
-    def length(self):
-        return float(np.hypot(*(self.p1 - self.p0)))
-
-    @property
-    def normal(self):  # to the right of p0 -> p1: the side the array saw
-        d = self.direction
-        return np.array([d[1], -d[0]])
-
-
 def seg(a, b):
-    return Seg(np.array(a, float), np.array(b, float))
+    """A perceived wall from ``a`` to ``b``, seen from its right (its normal points there)."""
+    p0, p1 = np.array(a, float), np.array(b, float)
+    d = (p1 - p0) / np.hypot(*(p1 - p0))
+    return Segment(p0, p1, np.array([d[1], -d[0]]), 2, 0.0)
 
 
 TOP = seg([-1.0, 2.0], [6.0, 2.0])
