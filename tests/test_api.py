@@ -129,6 +129,8 @@ def test_config_toml_round_trip_and_errors(tmp_path):
         "physics = 3": r"c.toml: \[physics\]: expected a table",
         "[observe.frontend.events]\noctaves = [500.0, -1.0]": r"octaves: expected positive",
         "x = [": r"c.toml: malformed TOML",
+        "[physics]\nmax_anchors = -2": r"c.toml: \[physics\]: max_anchors: expected a whole num",
+        "[physics]\nunseen_wall = 0.0": r"c.toml: \[physics\]: unseen_wall: expected a finite",
     }
     for text, message in cases.items():
         f.write_text(text)

@@ -153,3 +153,7 @@ def test_zoom_reads_the_inverse_transform_at_the_delays_asked():
     assert len(cache) == 1
     again = _zoom(spec[:, :1], f, t0, dt, n, cache)  # the kept transform, on one column
     assert np.abs(again[:, 0] - direct[:, 0]).max() < 1e-9 * np.abs(direct).max()
+    # a band of one bin has no spacing for a chirp: the sum itself, still delay by delay
+    one = _zoom(spec[:1], f[:1], t0, dt, n)
+    expected = np.exp(2j * np.pi * f[0] * t)[:, None] * spec[:1]
+    assert np.abs(one - expected).max() < 1e-12 * np.abs(expected).max()

@@ -325,9 +325,10 @@ def _zoom(
     from scipy.signal import CZT
 
     f = np.asarray(freqs, dtype=float)
+    if len(f) < 2:  # (no bin spacing for a chirp: the sum itself)
+        t = t0 + dt * np.arange(n)
+        return np.tensordot(np.exp(2j * np.pi * np.outer(t, f)), spec, axes=(1, 0))
     x = spec * np.exp(2j * np.pi * f * t0).reshape((-1,) + (1,) * (spec.ndim - 1))
-    if len(f) < 2:
-        return np.broadcast_to(x.sum(axis=0), (n, *spec.shape[1:])).copy()
     df = f[1] - f[0]
     # x_k z_i^{-k} with z_i = exp(-j 2 pi df dt i): w = exp(j 2 pi df dt), a = 1
     key = ("czt", len(f), n, float(df * dt))

@@ -247,10 +247,10 @@ def modes(
         syy = _dot(wj, dy * dy) / m - ey * ey
         pos = np.array([g.xs[rx[j]], g.ys[ry[j]]])
         # the core: the mode's cells whose smoothed density is near its peak's
+        # (the peak cell is always in it; a core of zero belief weighs its cells alike)
         near = s.ravel()[cells] >= core * s.ravel()[roots[j]]
-        wc = (
-            wj[near] / wj[near].sum() if wj[near].sum() > 0 else np.full(near.sum(), 1 / near.sum())
-        )
+        wn = wj[near]
+        wc = wn / wn.sum() if wn.sum() > 0 else np.full(len(wn), 1.0 / len(wn))
         core_xy = pos + np.array([_dot(wc, dx[near]), _dot(wc, dy[near])])
         out.append(
             Mode(

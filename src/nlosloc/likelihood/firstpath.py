@@ -44,38 +44,34 @@ from __future__ import annotations
 
 import numpy as np
 
-from nlosloc.likelihood.paths import _crossing, _mirror, crosses_walls, from_wall
-
-
-def _wrap(a):
-    """Angles to [-pi, pi)."""
-    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
+from nlosloc.angles import wrap_angle
+from nlosloc.likelihood.paths import (
+    _mirror,
+    crosses_walls,
+    from_wall,
+    path_match,
+    second_order_images,
+    second_order_legs,
+    specular,
+)
 
 
 def _speculars(A, walls, x, y, cfg):
     """First-order specular of every wall for cells ``x``, ``y`` (1-D): lengths, bearings, valid.
 
     Returns three lists (one entry per wall) of ``(N,)`` arrays: L_w = |x - A'_w|,
-    the bearing of P_w from A, and whether the path exists (both on the wall's
-    seen side, P_w on it, legs unblocked by the other walls).
+    the bearing of P_w from A, and whether the path exists
+    (:func:`~nlosloc.likelihood.paths.specular`, and both the array and the cell
+    on the side the wall was seen from).
     """
     lengths, bearings, valids = [], [], []
     for k, w in enumerate(walls):
-        a_img = _mirror(A, w)
-        others = walls[:k] + walls[k + 1 :]
-        px, py, ok = _crossing(w, None, cfg, x, y, a_img[0], a_img[1])
-        # the array and the cell on the side the wall was seen from
+        length, bearing, ok, _, _ = specular(w, A, None, x, y, cfg, walls[:k] + walls[k + 1 :])
         ok &= ((x - w.p0[0]) * w.normal[0] + (y - w.p0[1]) * w.normal[1] > 0) & bool(
             (A - w.p0) @ w.normal > 0
         )
-        if others and ok.any():
-            v = np.flatnonzero(ok)
-            ok[v] = ~(
-                crosses_walls(x[v], y[v], px[v], py[v], others)
-                | crosses_walls(px[v], py[v], A[0], A[1], others)
-            )
-        lengths.append(np.hypot(a_img[0] - x, a_img[1] - y))
-        bearings.append(np.arctan2(py - A[1], px - A[0]))
+        lengths.append(length)
+        bearings.append(bearing)
         valids.append(ok)
     return lengths, bearings, valids
 
@@ -99,11 +95,11 @@ def _second_order(A, walls, x, y, cfg, directions, gates=(), reach=0.0):
             from_wall(A, w2, None, cfg, az) for az in directions
         ):
             continue
-        a1 = _mirror(A, w2)
         for i, w1 in enumerate(walls):
-            if i == j or (a1 - w1.p0) @ w1.normal <= 0:
+            images = second_order_images(w1, w2, A) if i != j else None
+            if images is None:
                 continue
-            a2 = _mirror(a1, w1)
+            a2 = images[1]
             length = np.hypot(a2[0] - x, a2[1] - y)
             v = np.arange(len(x))
             if gates:
@@ -116,18 +112,9 @@ def _second_order(A, walls, x, y, cfg, directions, gates=(), reach=0.0):
             if len(v):
                 rest = [w for k, w in enumerate(walls) if k not in (i, j)]
                 xv, yv = x[v], y[v]
-                p1x, p1y, okv = _crossing(w1, None, cfg, xv, yv, a2[0], a2[1])
-                p2x, p2y, ok2 = _crossing(w2, None, cfg, p1x, p1y, a1[0], a1[1])
-                okv &= ok2 & ((xv - w1.p0[0]) * w1.normal[0] + (yv - w1.p0[1]) * w1.normal[1] > 0)
-                if rest and okv.any():
-                    u = np.flatnonzero(okv)
-                    okv[u] = ~(
-                        crosses_walls(xv[u], yv[u], p1x[u], p1y[u], rest)
-                        | crosses_walls(p1x[u], p1y[u], p2x[u], p2y[u], rest)
-                        | crosses_walls(p2x[u], p2y[u], A[0], A[1], rest)
-                    )
-                ok[v] = okv
-                bearing[v] = np.arctan2(p2y - A[1], p2x - A[0])
+                okv, bearing[v] = second_order_legs(w1, w2, A, None, images, xv, yv, cfg, rest)
+                # (and the cell on the side w1 was seen from)
+                ok[v] = okv & ((xv - w1.p0[0]) * w1.normal[0] + (yv - w1.p0[1]) * w1.normal[1] > 0)
             out.append((length, bearing, ok))
     return out
 
@@ -235,14 +222,14 @@ def first_path_likelihood(xs, ys, origin, azimuth: float, walls, first_onset, la
     # the cells each anchor could explain its arrival's direction from (1-D from here on)
     tol = 3.0 * cfg.sigma_azimuth
     bearing = np.arctan2(Y - A[1], X - A[0])
-    cand = (np.abs(_wrap(bearing - azimuth)) < tol) & (np.hypot(X - A[0], Y - A[1]) > 0.2)
+    cand = (np.abs(wrap_angle(bearing - azimuth)) < tol) & (np.hypot(X - A[0], Y - A[1]) > 0.2)
     for j, k in anchors[1:]:
         # x -> P -> A unfolds to A'_w -> x through P: from A'_w, x lies along the arrival's
         # direction mirrored in the wall (2 phi - azimuth, phi the wall's direction)
         w = walls[k]
         img, phi = _mirror(A, w), np.arctan2(w.direction[1], w.direction[0])
         to_x = np.arctan2(Y - img[1], X - img[0])
-        cand |= np.abs(_wrap(to_x - (2 * phi - arrivals[j][1]))) < tol
+        cand |= np.abs(wrap_angle(to_x - (2 * phi - arrivals[j][1]))) < tol
     shape, keep = X.shape, cand.ravel()
     x, y = X.ravel()[keep], Y.ravel()[keep]
     out = np.zeros(X.size)
@@ -264,7 +251,7 @@ def _likelihood(A, arrivals, walls, anchors, x, y, c, cfg):
             l_a, b_a, ok = np.hypot(x - A[0], y - A[1]), np.arctan2(y - A[1], x - A[0]), ~blocked
         else:
             l_a, b_a, ok = lengths[k], bearings[k], valids[k] & blocked
-        d_a = _wrap(b_a - arrivals[j][1]) / cfg.sigma_azimuth
+        d_a = wrap_angle(b_a - arrivals[j][1]) / cfg.sigma_azimuth
         i = np.flatnonzero(ok & (np.abs(d_a) < 3.0))
         if len(i):
             hyps.append((j, k, i, l_a[i], d_a[i]))
@@ -303,10 +290,8 @@ def _likelihood(A, arrivals, walls, anchors, x, y, c, cfg):
                     if len(near) == 0:
                         continue
                     z_t = off[near] / (c * cfg.sigma_time)
-                    d_az = _wrap(bearing[i[near]] - az_m) / cfg.sigma_azimuth
-                    # the direction's robust mixture, as log_physics'
-                    o = cfg.azimuth_outlier
-                    mm = np.exp(-0.5 * z_t**2) * (o + (1 - o) * np.exp(-0.5 * d_az**2))
+                    d_az = wrap_angle(bearing[i[near]] - az_m) / cfg.sigma_azimuth
+                    mm = path_match(z_t, d_az, cfg.azimuth_outlier)
                     match[near] = np.maximum(match[near], mm)
             s *= match
         best[i] = np.maximum(best[i], s)

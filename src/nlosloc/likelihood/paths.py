@@ -147,21 +147,52 @@ def from_wall(A, w, E, cfg, azimuth: float) -> bool:
     return bool(lo - tol <= off <= hi + tol)
 
 
+def second_order_images(w1, w2, A):
+    """The array mirrored in w2 (A') and then in w1 (A''), or None when the walls form no path.
+
+    (The array in front of w2, its image in front of w1: Borish's image sources.)
+    """
+    a1 = _mirror(A, w2)
+    if (A - w2.p0) @ w2.normal <= 0 or (a1 - w1.p0) @ w1.normal <= 0:
+        return None
+    return a1, _mirror(a1, w1)
+
+
+def second_order_legs(w1, w2, A, E, images, x, y, cfg, others):
+    """Whether x -> w1 -> w2 -> A exists from cells ``x``, ``y`` (1-D), and its bearing at A.
+
+    Both reflection points on their walls (:func:`_margins`), no leg crossing
+    one of ``others``; ``images`` from :func:`second_order_images`. Returns
+    ``(valid, bearing)``, ``(N,)`` each (rad, map frame).
+    """
+    a1, a2 = images
+    p1x, p1y, ok = _crossing(w1, E, cfg, x, y, a2[0], a2[1])
+    p2x, p2y, ok2 = _crossing(w2, E, cfg, p1x, p1y, a1[0], a1[1])
+    ok &= ok2
+    if others and ok.any():
+        u = np.flatnonzero(ok)
+        ok[u] = ~(
+            crosses_walls(x[u], y[u], p1x[u], p1y[u], others)
+            | crosses_walls(p1x[u], p1y[u], p2x[u], p2y[u], others)
+            | crosses_walls(p2x[u], p2y[u], A[0], A[1], others)
+        )
+    return ok, np.arctan2(p2y - A[1], p2x - A[0])
+
+
 def second_order_paths(w1, w2, A, E, X, Y, l_d, c, cfg, others, dts):
     """The specular path x -> w1 -> w2 -> A, predicted for the cells it could explain.
 
     Through the array mirrored in w2 and then in w1 (A''): L = |x - A''|
     (Borish's image sources). Only the cells whose delay after the diffraction
     lies within 6 sigma of one of the measured ``dts`` (s) are checked for
-    validity (both reflection points on their walls, no leg crossing one of
-    ``others``); the rest are invalid. Returns :class:`PredictedPath` entries of
-    :func:`wall_paths`' form, or none when the walls cannot form such a path.
+    validity (:func:`second_order_legs`); the rest are invalid. Returns
+    :class:`PredictedPath` entries of :func:`wall_paths`' form, or none when the
+    walls cannot form such a path.
     """
-    a1 = _mirror(A, w2)
-    a2 = _mirror(a1, w1)
-    # the array in front of w2, its image in front of w1
-    if (A - w2.p0) @ w2.normal <= 0 or (a1 - w1.p0) @ w1.normal <= 0:
+    images = second_order_images(w1, w2, A)
+    if images is None:
         return []
+    a2 = images[1]
     l_r = np.hypot(a2[0] - X, a2[1] - Y)
     dt = (l_r - l_d) / c
     near = np.zeros(X.shape, bool)
@@ -170,21 +201,42 @@ def second_order_paths(w1, w2, A, E, X, Y, l_d, c, cfg, others, dts):
     v = np.flatnonzero(near)
     if len(v) == 0:
         return []
-    x, y = X[v], Y[v]
-    p1x, p1y, ok = _crossing(w1, E, cfg, x, y, a2[0], a2[1])
-    p2x, p2y, ok2 = _crossing(w2, E, cfg, p1x, p1y, a1[0], a1[1])
-    ok &= ok2
-    if others and ok.any():
-        ok &= ~(
-            crosses_walls(x, y, p1x, p1y, others)
-            | crosses_walls(p1x, p1y, p2x, p2y, others)
-            | crosses_walls(p2x, p2y, A[0], A[1], others)
-        )
+    ok, bearing = second_order_legs(w1, w2, A, E, images, X[v], Y[v], cfg, others)
     valid = np.zeros(X.shape, bool)
     valid[v[ok]] = True
     az = np.zeros(X.shape)
-    az[v] = np.arctan2(p2y - A[1], p2x - A[0])
+    az[v] = bearing
     return [PredictedPath(dt, az, valid, ("specular", l_r, None, None), "specular-2")]
+
+
+def specular(w, A, E, X, Y, cfg, others=()):
+    """The first-order specular x -> w -> A from cells ``X``, ``Y`` (1-D).
+
+    Through the array mirrored in the wall (A'): the path crosses the wall at P
+    (within its extent and margins, :func:`_margins`), neither leg crossing one
+    of ``others``. Returns ``(L, bearing, valid, P_x, P_y)``: |x - A'| (m), the
+    bearing of P from A (rad), whether the path exists, and P (m).
+    """
+    a_img = _mirror(A, w)
+    px, py, valid = _crossing(w, E, cfg, X, Y, a_img[0], a_img[1])
+    if others and valid.any():
+        v = np.flatnonzero(valid)
+        blocked = crosses_walls(X[v], Y[v], px[v], py[v], others) | crosses_walls(
+            px[v], py[v], A[0], A[1], others
+        )
+        valid[v[blocked]] = False
+    l_r = np.hypot(a_img[0] - X, a_img[1] - Y)
+    return l_r, np.arctan2(py - A[1], px - A[0]), valid, px, py
+
+
+def path_match(z_t, d_az, outlier: float):
+    """How well a predicted path explains an arrival: exp(-z_t^2 / 2) (o + (1 - o) exp(-d^2 / 2)).
+
+    ``z_t`` and ``d_az`` are the delay and direction errors in sigmas; the
+    direction's part is a robust mixture (errors of overlapping arrivals have a
+    heavy tail), ``outlier`` its outlier weight o.
+    """
+    return np.exp(-0.5 * z_t**2) * (outlier + (1 - outlier) * np.exp(-0.5 * d_az**2))
 
 
 def wall_paths(w, A, E, X, Y, r_s, l_d, c, cfg, others=()):
@@ -216,15 +268,7 @@ def wall_paths(w, A, E, X, Y, r_s, l_d, c, cfg, others=()):
 
     # specular: x -> A' (A mirrored) crosses the wall at P
     a_img = _mirror(A, w)
-    px, py, valid = _crossing(w, E, cfg, X, Y, a_img[0], a_img[1])
-    if others and valid.any():
-        v = np.flatnonzero(valid)
-        blocked = crosses_walls(X[v], Y[v], px[v], py[v], others) | crosses_walls(
-            px[v], py[v], A[0], A[1], others
-        )
-        valid[v[blocked]] = False
-    l_r = np.hypot(a_img[0] - X, a_img[1] - Y)
-    az = np.arctan2(py - A[1], px - A[0])
+    l_r, az, valid, px, py = specular(w, A, E, X, Y, cfg, others)
     out.append(PredictedPath((l_r - l_d) / c, az, valid, ("specular", l_r, px, py), "specular"))
     # wall then edge: x' (x mirrored) -> E crosses the wall
     side = (X - w.p0[0]) * n[0] + (Y - w.p0[1]) * n[1]

@@ -55,6 +55,7 @@ from nlosloc.likelihood.paths import (
     crosses_walls,
     from_wall,
     nlos_angle,
+    path_match,
     receiver_angle,
     second_order_paths,
     wall_paths,
@@ -130,7 +131,8 @@ class PhysicsConfig:
         require_positive(self, "sigma_wall_orientation")
         require_finite(self, "azimuth_outlier", "wall_margin", "edge_wall_max_db")
         require_finite(self, "specular2_min_db")
-        if not (isinstance(self.max_anchors, int) and self.max_anchors >= 0):
+        n = self.max_anchors
+        if isinstance(n, bool) or not (isinstance(n, int) and n >= 0):
             raise ConfigError("max_anchors: expected a whole number >= 0")
         if not self.floor < 1 or not 0 <= self.azimuth_outlier < 1:
             raise ConfigError("floor and azimuth_outlier: expected values in [0, 1)")
@@ -291,9 +293,7 @@ def log_physics(
             # direction map): a robust mixture keeps the time match's support
             a_p = np.broadcast_to(az_pred, X.shape)[i]
             d_az = np.angle(np.exp(1j * (a_p - az_meas))) / cfg.sigma_azimuth
-            s = np.exp(-0.5 * z_t[i] ** 2) * (
-                cfg.azimuth_outlier + (1 - cfg.azimuth_outlier) * np.exp(-0.5 * d_az**2)
-            )
+            s = path_match(z_t[i], d_az, cfg.azimuth_outlier)
             match[i] = np.maximum(match[i], s)
             if j in for_loss:
                 better = s > best_s[i]
