@@ -9,6 +9,8 @@ mirrored is (0, -4), L_2 = sqrt(34), crossing y = -2 at (1.2, -2), from atan2(-2
 -59.04 degrees, (sqrt(34) - sqrt(18)) / c = 4.631 ms later.
 """
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -87,3 +89,36 @@ def test_the_wall_not_seen_that_explains_an_arrival_is_the_mirror_wall():
     # the seen walls' orientation modulo 90 degrees
     assert room_orientation(WALLS) == pytest.approx(0.0, abs=1e-9)
     assert room_orientation([]) is None
+
+
+def test_a_wall_going_on_past_the_view_blocks_the_direct_ray_with_its_probability():
+    """Issue 13, section 3. The camera saw only the part x < 1.5 of the wall y = 2; the rest
+    is its continuation through unknown space. The direct ray at 45 degrees crosses it at
+    (2, 2): beyond, the direct hypothesis holds with probability 1 - q (q =
+    ``wall_continues``), where before the wall was taken as absent. In front of the wall and
+    along the seen part nothing changes."""
+    seen = seg([-1.0, 2.0], [1.5, 2.0])
+    walls = [seen, BOTTOM, SCREEN]
+    cont = [seg([1.5, 2.0], [6.0, 2.0])]
+    free = log_first_path(XS, YS, [0.0, 0.0], FIRST, walls, 0.0, [], C, CFG)
+    held = log_first_path(XS, YS, [0.0, 0.0], FIRST, walls, 0.0, [], C, CFG, cont)
+    q = CFG.wall_continues
+    # the likelihood's top (the ray's nearest cells) is in front of the wall in both
+    lin = lambda ll: (np.exp(ll) - CFG.floor) / (1.0 - CFG.floor)  # noqa: E731
+    assert lin(_at(held, 3.0, 3.0)) == pytest.approx((1 - q) * lin(_at(free, 3.0, 3.0)), rel=1e-6)
+    assert _at(held, 1.0, 1.0) == pytest.approx(_at(free, 1.0, 1.0))
+    assert lin(_at(free, 3.0, 3.0)) > 0.5
+    # q = 0: the continuation is ignored
+    none = log_first_path(
+        XS,
+        YS,
+        [0.0, 0.0],
+        FIRST,
+        walls,
+        0.0,
+        [],
+        C,
+        dataclasses.replace(CFG, wall_continues=0.0),
+        cont,
+    )
+    np.testing.assert_allclose(none, free)

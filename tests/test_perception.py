@@ -40,6 +40,7 @@ from nlosloc.perception import (
     split_merge_thresholds,
     trace_beams,
 )
+from nlosloc.perception.unseen import wall_extensions
 from nlosloc.poses import PoseError
 from nlosloc.sim.geometry import point_segment_distance, ray_cast
 from nlosloc.sim.propagation.paths import find_paths
@@ -260,6 +261,45 @@ def test_field_of_view_and_range_limits_are_not_edges():
     assert occluding_edges(scan, [0.0, 0.0, 0.0], segs, max_range=6.0) == []
     # without max_range, running out of range counts as the surface ending
     assert len(occluding_edges(scan, [0.0, 0.0, 0.0], segs)) == 1
+
+
+def test_a_wall_goes_on_past_the_view_but_not_past_its_edge():
+    """Issue 13, section 3: a wall beyond the field of view is unknown, not absent.
+
+    From the origin facing +x (90 degree view), a screen x = 1.5 (y from -4 to 0.5) and a
+    back wall x = 3. The screen is seen from y = -1.5 (the view's edge) to its end at 0.5,
+    past which the beams cross x = 1.5 free; the back wall from y = 1.0 (the screen's
+    shadow) to 3.0 (the view's edge)."""
+    walls = [((1.5, -4.0), (1.5, 0.5)), ((3.0, -6.0), (3.0, 6.0))]
+    pose = [0.0, 0.0, 0.0]
+    scan = synth_scan(walls, pose, inc=0.25 * DEG)
+    _, segs = scan_segments(scan, pose)
+    grid = OccupancyGrid(resolution=0.05)
+    grid.update(scan, pose, max_range=6.0)
+    screen = next(w for w in segs if abs(w.p0[0] - 1.5) < 0.05)
+    back = next(w for w in segs if abs(w.p0[0] - 3.0) < 0.05)
+    ext = wall_extensions([screen, back], grid, max_reach=5.0)
+
+    def reach(wall, y_end):
+        """Length of the continuation from the wall's end nearest ``y_end`` (0 if none)."""
+        end = min((wall.p0, wall.p1), key=lambda p: abs(p[1] - y_end))
+        return max((e.length for e in ext if np.allclose(e.p0, end)), default=0.0)
+
+    # past the screen's true end the camera saw free space: no continuation (or a
+    # clearance's worth)
+    assert reach(screen, 0.5) <= 0.1 + 1e-9
+    # its other end is the view's edge: it goes on through unknown space, the whole reach
+    assert reach(screen, -1.5) == pytest.approx(5.0, abs=0.03)
+    # the back wall goes on past the view (y > 3) and behind the screen's shadow (y < 1)
+    assert reach(back, 3.0) == pytest.approx(5.0, abs=0.03)
+    assert reach(back, 1.0) == pytest.approx(5.0, abs=0.03)
+    for e in ext:
+        # along the wall's line, facing the same way
+        w = screen if abs(e.p0[0] - 1.5) < 0.05 else back
+        assert abs(float(w.normal @ (e.p1 - w.p0))) < 1e-9
+        np.testing.assert_allclose(e.normal, w.normal)
+    with pytest.raises(PerceptionError, match="free_threshold"):
+        wall_extensions([screen], grid, free_threshold=0.6)
 
 
 def test_thresholds_follow_the_noise_level():

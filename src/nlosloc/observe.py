@@ -17,6 +17,7 @@ so far, and the latest scan's own walls and occluding edges), and
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -25,7 +26,7 @@ from nlosloc.angles import wrap_angle
 from nlosloc.audio.arrivals import Arrival
 from nlosloc.audio.frontend import EventAnalysis, FrontEndConfig, analyse_audio
 from nlosloc.audio.spectra import diffraction_loss
-from nlosloc.configfile import require_finite, require_positive
+from nlosloc.configfile import ConfigError, require_finite, require_positive
 from nlosloc.perception import (
     Association,
     OccupancyGrid,
@@ -36,6 +37,7 @@ from nlosloc.perception import (
     robot_to_map,
     scan_segments,
 )
+from nlosloc.perception.unseen import wall_extensions
 from nlosloc.perception.wedge import Wedge
 from nlosloc.timing import stage
 
@@ -61,6 +63,9 @@ class ObserveConfig:
     remap_distance, remap_angle : float
         The map's walls and edges are re-extracted when the robot has moved this
         far (m) or turned this much (rad) since they last were.
+    extension_reach : float
+        Longest continuation of a wall through space not seen free, m (0: none;
+        :func:`~nlosloc.perception.unseen.wall_extensions`).
     """
 
     frontend: FrontEndConfig = field(default_factory=FrontEndConfig)
@@ -71,11 +76,14 @@ class ObserveConfig:
     resolution: float = 0.05
     remap_distance: float = 0.2
     remap_angle: float = np.deg2rad(10.0)
+    extension_reach: float = 12.0
 
     def __post_init__(self):
         require_positive(self, "range_noise", "edge_tolerance", "detection_tolerance")
         require_positive(self, "resolution", "remap_distance", "remap_angle")
-        require_finite(self, "detection_window")
+        require_finite(self, "detection_window", "extension_reach")
+        if self.extension_reach < 0:
+            raise ConfigError(f"extension_reach: must be >= 0, got {self.extension_reach!r}")
 
 
 @dataclass
@@ -123,6 +131,10 @@ class EventObservation:
     seen : bool
         Whether the camera saw a target in the first arrival's direction (in the
         frames up to the event).
+    extensions : list of Segment
+        The walls' lines continued through space the map has not seen free when
+        the event is heard (:func:`~nlosloc.perception.unseen.wall_extensions`):
+        where a wall may go on beyond the camera's view.
     """
 
     analysis: EventAnalysis
@@ -141,6 +153,7 @@ class EventObservation:
     occupied: np.ndarray
     edge: Wedge | None
     seen: bool = False
+    extensions: list = field(default_factory=list)
 
     @property
     def t(self) -> float:
@@ -202,6 +215,9 @@ def observe_session(
                 perceived_at = session.pose_at(latest.t)
             occupied = grid.occupied_points(0.7)
             ob = _observe_event(session, an, perceived, latest, scans, occupied, cfg)
+            if ob.walls and cfg.extension_reach > 0:
+                ext = wall_extensions(ob.walls, grid, cfg.extension_reach)
+                ob = dataclasses.replace(ob, extensions=ext)
         out.append(ob)
         if progress:
             progress(k + 1, len(analyses))

@@ -9,11 +9,14 @@ cell x, with A the array centre and each perceived wall w (A'_w the array
 mirrored in it), the hypotheses for the first arrival are
 
 * direct: L_1(x) = |x - A|, from the bearing of x; the path must cross no
-  perceived wall;
+  perceived wall, and where it crosses a wall's continuation past the camera's
+  view (:func:`~nlosloc.perception.unseen.wall_extensions`) it holds with
+  probability 1 - q, q = ``wall_continues`` (section 3: a wall beyond the view
+  is unknown, not absent);
 * reflected by w: L_1(x) = |x - A'_w|, from the point P_w(x) where x -> A'_w
   crosses w (within its extent and margins), the legs x -> P_w and P_w -> A
   crossing no other perceived wall, and the direct path blocked by a perceived
-  wall (else it would come first);
+  wall (else it would come first), or by a continuation (probability q);
 * reflected by a wall not seen (the camera sees a fraction of a room's
   walls): then one of the next ``max_anchors`` arrivals, reflected by a
   perceived wall, fixes the emission time in its place (the anchor), and the
@@ -167,18 +170,24 @@ def unseen_wall(A, x, y, length, azimuth: float, orientation, cfg) -> np.ndarray
     return np.where(ok, cfg.unseen_wall * g, 0.0)
 
 
-def log_first_path(xs, ys, origin, azimuth: float, walls, first_onset, later, c, cfg):
+def log_first_path(
+    xs, ys, origin, azimuth: float, walls, first_onset, later, c, cfg, extensions=()
+):
     """Log-likelihood over the grid of an event whose first arrival no edge explains.
 
     log(floor + (1 - floor) L / max L), L of :func:`first_path_likelihood`
     (same parameters).
     """
-    like = first_path_likelihood(xs, ys, origin, azimuth, walls, first_onset, later, c, cfg)
+    like = first_path_likelihood(
+        xs, ys, origin, azimuth, walls, first_onset, later, c, cfg, extensions
+    )
     top = like.max() if like.size else 0.0
     return np.log(cfg.floor + (1.0 - cfg.floor) * (like / top if top > 0 else like))
 
 
-def first_path_likelihood(xs, ys, origin, azimuth: float, walls, first_onset, later, c, cfg):
+def first_path_likelihood(
+    xs, ys, origin, azimuth: float, walls, first_onset, later, c, cfg, extensions=()
+):
     """The likelihood over the grid of the first arrival as a direct or reflected path.
 
     Parameters
@@ -198,6 +207,9 @@ def first_path_likelihood(xs, ys, origin, azimuth: float, walls, first_onset, la
     c : float
         m/s.
     cfg : PhysicsConfig
+    extensions : list of Segment
+        The walls' continuations past the camera's view (``p0``, ``p1``), which
+        block a path with probability ``cfg.wall_continues``.
 
     Returns
     -------
@@ -234,42 +246,49 @@ def first_path_likelihood(xs, ys, origin, azimuth: float, walls, first_onset, la
     x, y = X.ravel()[keep], Y.ravel()[keep]
     out = np.zeros(X.size)
     if len(x):
-        out[keep] = _likelihood(A, arrivals, walls, anchors, x, y, c, cfg)
+        out[keep] = _likelihood(A, arrivals, walls, anchors, x, y, c, cfg, extensions)
     return out.reshape(shape)
 
 
-def _likelihood(A, arrivals, walls, anchors, x, y, c, cfg):
+def _likelihood(A, arrivals, walls, anchors, x, y, c, cfg, extensions=()):
     """The likelihood (linear, unnormalised) on cells ``x``, ``y`` (1-D), over the anchors."""
     lengths, bearings, valids = _speculars(A, walls, x, y, cfg)
     blocked = crosses_walls(A[0], A[1], x, y, walls) if walls else np.zeros(x.shape, bool)
+    # the probability that the direct path is blocked: 1 by a perceived wall, q by a
+    # wall's continuation past the camera's view, else 0
+    q = cfg.wall_continues
+    p_blocked = blocked.astype(float)
+    if len(extensions) and q > 0:
+        p_blocked[~blocked & crosses_walls(A[0], A[1], x, y, list(extensions))] = q
     reach = 6.0 * cfg.sigma_time * c  # (a path more than 6 sigma off in delay explains nothing)
     # each anchor: its path's length, and the cells from which it comes from its arrival's
     # direction (the direct sound first, or off wall k with the direct path blocked)
     hyps = []
     for j, k in anchors:
         if k is None:
-            l_a, b_a, ok = np.hypot(x - A[0], y - A[1]), np.arctan2(y - A[1], x - A[0]), ~blocked
+            l_a, b_a = np.hypot(x - A[0], y - A[1]), np.arctan2(y - A[1], x - A[0])
+            p_a = 1.0 - p_blocked
         else:
-            l_a, b_a, ok = lengths[k], bearings[k], valids[k] & blocked
+            l_a, b_a, p_a = lengths[k], bearings[k], np.where(valids[k], p_blocked, 0.0)
         d_a = wrap_angle(b_a - arrivals[j][1]) / cfg.sigma_azimuth
-        i = np.flatnonzero(ok & (np.abs(d_a) < 3.0))
+        i = np.flatnonzero((p_a > 0) & (np.abs(d_a) < 3.0))
         if len(i):
-            hyps.append((j, k, i, l_a[i], d_a[i]))
+            hyps.append((j, k, i, l_a[i], d_a[i], p_a[i]))
     # the paths an arrival may have taken: each wall's specular, and the second-order ones
     # (in a room often as strong as the first-order), checked where they could explain one
     paths = [(lengths[k], bearings[k], valids[k], k) for k in range(len(walls))]
     if len(arrivals) > 1 and hyps:
         gates = [
             (i, l_a, [c * (t - arrivals[j][0]) for m, (t, _) in enumerate(arrivals) if m != j])
-            for j, _, i, l_a, _ in hyps
+            for j, _, i, l_a, _, _ in hyps
         ]
         two = _second_order(A, walls, x, y, cfg, [a[1] for a in arrivals[1:]], gates, reach)
         paths += [(length, b, v, None) for length, b, v in two]
     orientation = room_orientation(walls)
     best = np.zeros(x.shape)
-    for j, k, i, l_a, d_a in hyps:
+    for j, k, i, l_a, d_a, p_a in hyps:
         t_a = arrivals[j][0]
-        s = np.exp(-0.5 * d_a**2)
+        s = p_a * np.exp(-0.5 * d_a**2)
         # the range prior on the path the anchor's arrival took
         s *= np.exp(-0.5 * (l_a / cfg.behind_edge_scale) ** 2)
         for m, (t_m, az_m) in enumerate(arrivals):

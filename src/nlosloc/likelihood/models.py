@@ -223,6 +223,7 @@ class PhysicsModel:
                 [(a.onset, a.azimuth_map) for a in an.arrivals[1:]],
                 self.speed_of_sound,
                 self.physics,
+                obs.extensions,
             )
             return ll, edges
         k = self._match(edges, edge.point)

@@ -104,6 +104,11 @@ class PhysicsConfig:
         Later arrivals (the earliest) each tried as the one whose wall reflection
         fixes the emission time, the first having come off a wall not seen
         (:mod:`~nlosloc.likelihood.firstpath`).
+    wall_continues : float
+        Probability that a perceived wall goes on past an end where the map has
+        not seen free space (beyond the camera's view): a path that crosses such a
+        continuation (:func:`~nlosloc.perception.unseen.wall_extensions`) is
+        blocked with this probability.
     specular2_min_db : float
         An arrival weaker than the first by more than this (dB) is not a
         second-order specular: that path is not diffracted, so it loses to the
@@ -124,6 +129,7 @@ class PhysicsConfig:
     max_anchors: int = 3
     unseen_wall: float = 0.1
     sigma_wall_orientation: float = np.deg2rad(3.0)
+    wall_continues: float = 0.7
 
     def __post_init__(self):
         require_positive(self, "sigma_time", "sigma_azimuth", "sigma_loss", "floor")
@@ -136,6 +142,11 @@ class PhysicsConfig:
             raise ConfigError("max_anchors: expected a whole number >= 0")
         if not self.floor < 1 or not 0 <= self.azimuth_outlier < 1:
             raise ConfigError("floor and azimuth_outlier: expected values in [0, 1)")
+        require_finite(self, "wall_continues")
+        if not 0 <= self.wall_continues < 1:
+            raise ConfigError(
+                f"wall_continues: expected a value in [0, 1), got {self.wall_continues!r}"
+            )
 
 
 def log_physics(
