@@ -86,6 +86,12 @@ def test_the_wall_not_seen_that_explains_an_arrival_is_the_mirror_wall():
     tilted = unseen_wall(A, x, y, L, az, np.deg2rad(30.0), CFG)[0]
     assert tilted == pytest.approx(CFG.unseen_wall * CFG.azimuth_outlier, rel=1e-3)
     assert unseen_wall(A, x, y, np.array([1.9]), az, 0.0, CFG)[0] == 0.0
+    # the leg P -> x = (1, 1) -> (2, 0) crosses a wall's continuation x = 1.5: held with
+    # probability 1 - q; a continuation x = 3 crosses neither leg
+    across, beyond = [seg([1.5, -1.0], [1.5, 2.0])], [seg([3.0, -1.0], [3.0, 2.0])]
+    held = unseen_wall(A, x, y, L, az, 0.0, CFG, across)[0]
+    assert held == pytest.approx((1 - CFG.wall_continues) * CFG.unseen_wall, rel=1e-6)
+    assert unseen_wall(A, x, y, L, az, 0.0, CFG, beyond)[0] == pytest.approx(CFG.unseen_wall)
     # the seen walls' orientation modulo 90 degrees
     assert room_orientation(WALLS) == pytest.approx(0.0, abs=1e-9)
     assert room_orientation([]) is None

@@ -135,7 +135,7 @@ def room_orientation(walls) -> float | None:
     return float(np.angle(np.sum(weight * np.exp(4j * phi))) / 4.0)
 
 
-def unseen_wall(A, x, y, length, azimuth: float, orientation, cfg) -> np.ndarray:
+def unseen_wall(A, x, y, length, azimuth: float, orientation, cfg, extensions=()) -> np.ndarray:
     """How well a wall not seen explains an arrival over a path of ``length`` from each cell.
 
     The arrival comes from ``azimuth`` (rad) over ``length`` (m, ``(N,)``, from the
@@ -149,15 +149,27 @@ def unseen_wall(A, x, y, length, azimuth: float, orientation, cfg) -> np.ndarray
     meets the seen walls at a right angle (``orientation``, :func:`room_orientation`):
     ``cfg.unseen_wall`` times a robust Gaussian of the angle's offset from the
     nearest multiple of 90 degrees (sigma ``cfg.sigma_wall_orientation``; without
-    seen walls, ``cfg.unseen_wall`` alone). 0 where no such point exists.
+    seen walls, ``cfg.unseen_wall`` alone). 0 where no such point exists; times
+    1 - q where a leg A -> P or P -> x crosses a wall's continuation past the
+    camera's view (``extensions``, q = ``cfg.wall_continues``, as for the direct
+    path). (Legs across the perceived walls themselves are not refused: measured on
+    the pra-reverb suite that put the estimate farther off, 2.83 m median against
+    2.41 m; see BENCHMARKS.md.)
     """
     u = np.array([np.cos(azimuth), np.sin(azimuth)])
     rx, ry = x - A[0], y - A[1]
     with np.errstate(divide="ignore", invalid="ignore"):
         d = (length**2 - rx**2 - ry**2) / (2.0 * (length - (u[0] * rx + u[1] * ry)))
     ok = np.isfinite(d) & (d > 0.2) & (d < length - 0.2) & (length > np.hypot(rx, ry) + 1e-3)
+    scale = np.where(ok, cfg.unseen_wall, 0.0)
+    if len(extensions) and ok.any():
+        i = np.flatnonzero(ok)
+        px, py = A[0] + d[i] * u[0], A[1] + d[i] * u[1]
+        ext = list(extensions)
+        hit = crosses_walls(A[0], A[1], px, py, ext) | crosses_walls(px, py, x[i], y[i], ext)
+        scale[i[hit]] *= 1.0 - cfg.wall_continues
     if orientation is None:
-        return np.where(ok, cfg.unseen_wall, 0.0)
+        return scale
     vx, vy = rx - d * u[0], ry - d * u[1]  # P -> x
     norm = np.hypot(vx, vy)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -167,7 +179,7 @@ def unseen_wall(A, x, y, length, azimuth: float, orientation, cfg) -> np.ndarray
     g = cfg.azimuth_outlier + (1 - cfg.azimuth_outlier) * np.exp(
         -0.5 * (off / cfg.sigma_wall_orientation) ** 2
     )
-    return np.where(ok, cfg.unseen_wall * g, 0.0)
+    return scale * g
 
 
 def log_first_path(
@@ -297,7 +309,8 @@ def _likelihood(A, arrivals, walls, anchors, x, y, c, cfg, extensions=()):
             # an arrival no perceived path explains: by a wall not seen, or none
             l_m = l_a + c * (t_m - t_a)
             match = np.maximum(
-                cfg.unexplained, unseen_wall(A, x[i], y[i], l_m, az_m, orientation, cfg)
+                cfg.unexplained,
+                unseen_wall(A, x[i], y[i], l_m, az_m, orientation, cfg, extensions),
             )
             if m > 0 or j == 0:  # (a later anchor: the first came by a wall not seen)
                 for length, bearing, valid, w in paths:
