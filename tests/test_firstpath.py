@@ -84,7 +84,12 @@ def test_the_wall_not_seen_that_explains_an_arrival_is_the_mirror_wall():
     az = np.deg2rad(45.0)
     assert unseen_wall(A, x, y, L, az, 0.0, CFG)[0] == pytest.approx(CFG.unseen_wall, rel=1e-6)
     tilted = unseen_wall(A, x, y, L, az, np.deg2rad(30.0), CFG)[0]
-    assert tilted == pytest.approx(CFG.unseen_wall * CFG.azimuth_outlier, rel=1e-3)
+    # (30 degrees is 10 sigma off: the outlier part alone, eps / (1 - eps) sqrt(2 pi) sigma
+    # / (pi / 2) for the outliers uniform over 90 degrees, relative to the inlier peak;
+    # eps = 0.5 and sigma = 3 degrees by default)
+    assert (CFG.wall_outliers, CFG.sigma_wall_orientation) == (0.5, np.deg2rad(3.0))
+    f = 0.5 / 0.5 * np.sqrt(2 * np.pi) * np.deg2rad(3.0) / (np.pi / 2)
+    assert tilted == pytest.approx(CFG.unseen_wall * f / (1 + f), rel=1e-3)
     assert unseen_wall(A, x, y, np.array([1.9]), az, 0.0, CFG)[0] == 0.0
     # the leg P -> x = (1, 1) -> (2, 0) crosses a wall's continuation x = 1.5: held with
     # probability 1 - q; a continuation x = 3 crosses neither leg

@@ -235,8 +235,13 @@ def test_a_strong_second_order_arrival_fixes_the_target_a_weak_one_does_not():
     assert from_wall(A2, FLOOR, E, PhysicsConfig(), AZ2)
     assert not from_wall(A2, FLOOR, E, PhysicsConfig(), AZ2 + np.pi / 2)
     # 12 dB weaker than the first arrival it cannot be that undiffracted path: unexplained
+    # at the target, which is then no better than the typical hidden cell, and the cells
+    # near the top spread over metres instead of an arc about it
     weak = log_physics(XS, YS, A2, EDGE, walls, 0.0, [(T2, AZ2, -12.0)], None, (500, 4000), C)
-    assert _at(weak, *T) < weak.max() - 3.0
+    hidden = weak > np.log(PhysicsConfig().floor) + 1.0
+    assert _at(weak, *T) < np.median(weak[hidden]) + 0.1
+    top = weak >= weak.max() - 0.5
+    assert np.max(np.hypot(X[top] - T[0], Y[top] - T[1])) > 2.0
 
 
 def test_a_wall_end_seen_from_one_side_is_a_thin_end_or_a_corner():
@@ -303,3 +308,28 @@ def test_a_later_arrival_diffracted_by_another_edge_is_explained_where_it_fits()
     off = (5.0, 5.0)
     assert abs(_at(without, *T) - _at(without, *off)) < 0.5
     assert _at(with_e2, *T) - _at(with_e2, *off) > 3.0
+
+
+def test_the_direction_match_is_the_robust_mixture_over_its_inlier_peak():
+    """p(d) = (1 - eps) N(d; 0, sigma) + eps / (2 pi) (outliers uniform over the circle),
+    written out here independently: path_match is p(d) / p(0) for every d, and the outlier
+    part alone is about 0.0015 of the peak for eps = 0.1, sigma = 2 degrees."""
+    from nlosloc.likelihood.paths import path_match
+    from nlosloc.likelihood.physics import PhysicsConfig
+
+    cfg = PhysicsConfig(direction_outliers=0.1, sigma_azimuth=np.deg2rad(2.0))
+    sigma, eps = np.deg2rad(2.0), 0.1
+
+    def p(d):
+        return (1 - eps) * np.exp(-0.5 * (d / sigma) ** 2) / (np.sqrt(2 * np.pi) * sigma) + (
+            eps / (2 * np.pi)
+        )
+
+    d = np.deg2rad(np.array([0.0, 1.0, 3.0, 6.0, 30.0, 180.0]))
+    got = path_match(np.zeros(len(d)), d / sigma, cfg.azimuth_floor)
+    np.testing.assert_allclose(got, p(d) / p(0.0), rtol=1e-12)
+    assert got[-1] == pytest.approx(0.00155, rel=0.01)
+    # a time error of 2 sigma multiplies it by exp(-2)
+    assert path_match(2.0, 0.0, cfg.azimuth_floor) == pytest.approx(np.exp(-2.0))
+    with pytest.raises(ValueError, match="direction_outliers"):
+        PhysicsConfig(direction_outliers=1.0)

@@ -148,12 +148,13 @@ def unseen_wall(A, x, y, length, azimuth: float, orientation, cfg, extensions=()
     Any such wall explains the time and the direction; what tells is whether it
     meets the seen walls at a right angle (``orientation``, :func:`room_orientation`):
     ``cfg.unseen_wall`` times a robust Gaussian of the angle's offset from the
-    nearest multiple of 90 degrees (sigma ``cfg.sigma_wall_orientation``; without
-    seen walls, ``cfg.unseen_wall`` alone). 0 where no such point exists; times
-    1 - q where a leg A -> P or P -> x crosses a wall's continuation past the
-    camera's view (``extensions``, q = ``cfg.wall_continues``, as for the direct
-    path). (Legs across the perceived walls themselves are not refused: measured on
-    the pra-reverb suite that put the estimate farther off, 2.83 m median against
+    nearest multiple of 90 degrees (sigma ``cfg.sigma_wall_orientation``, outlier
+    part ``cfg.orientation_floor``, 1 at right angles; without seen walls,
+    ``cfg.unseen_wall`` alone). 0 where no such point exists; times 1 - q where a
+    leg A -> P or P -> x crosses a wall's continuation past the camera's view
+    (``extensions``, q = ``cfg.wall_continues``, as for the direct path). (Legs
+    across the perceived walls themselves are not refused: measured on the
+    pra-reverb suite, that put the estimate farther off, 2.83 m median against
     2.41 m; see BENCHMARKS.md.)
     """
     u = np.array([np.cos(azimuth), np.sin(azimuth)])
@@ -176,9 +177,8 @@ def unseen_wall(A, x, y, length, azimuth: float, orientation, cfg, extensions=()
         nx, ny = vx / norm - u[0], vy / norm - u[1]  # the normal: P -> x and P -> A bisected
     phi = np.arctan2(ny, nx) + np.pi / 2  # the wall's direction
     off = (phi - orientation + np.pi / 4) % (np.pi / 2) - np.pi / 4
-    g = cfg.azimuth_outlier + (1 - cfg.azimuth_outlier) * np.exp(
-        -0.5 * (off / cfg.sigma_wall_orientation) ** 2
-    )
+    f = cfg.orientation_floor
+    g = (np.exp(-0.5 * (off / cfg.sigma_wall_orientation) ** 2) + f) / (1.0 + f)
     return scale * g
 
 
@@ -323,7 +323,7 @@ def _likelihood(A, arrivals, walls, anchors, x, y, c, cfg, extensions=()):
                         continue
                     z_t = off[near] / (c * cfg.sigma_time)
                     d_az = wrap_angle(bearing[i[near]] - az_m) / cfg.sigma_azimuth
-                    mm = path_match(z_t, d_az, cfg.azimuth_outlier)
+                    mm = path_match(z_t, d_az, cfg.azimuth_floor)
                     match[near] = np.maximum(match[near], mm)
             s *= match
         best[i] = np.maximum(best[i], s)

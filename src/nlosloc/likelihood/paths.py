@@ -229,14 +229,16 @@ def specular(w, A, E, X, Y, cfg, others=()):
     return l_r, np.arctan2(py - A[1], px - A[0]), valid, px, py
 
 
-def path_match(z_t, d_az, outlier: float):
-    """How well a predicted path explains an arrival: exp(-z_t^2 / 2) (o + (1 - o) exp(-d^2 / 2)).
+def path_match(z_t, d_az, floor: float):
+    """How well a path explains an arrival: exp(-z_t^2 / 2) (exp(-d^2 / 2) + f) / (1 + f).
 
     ``z_t`` and ``d_az`` are the delay and direction errors in sigmas; the
     direction's part is a robust mixture (errors of overlapping arrivals have a
-    heavy tail), ``outlier`` its outlier weight o.
+    heavy tail), ``floor`` f its outlier part relative to its inlier peak
+    (:attr:`~nlosloc.likelihood.physics.PhysicsConfig.azimuth_floor`); 1 for a
+    perfect match.
     """
-    return np.exp(-0.5 * z_t**2) * (outlier + (1 - outlier) * np.exp(-0.5 * d_az**2))
+    return np.exp(-0.5 * z_t**2) * (np.exp(-0.5 * d_az**2) + floor) / (1.0 + floor)
 
 
 def wall_paths(w, A, E, X, Y, r_s, l_d, c, cfg, others=()):

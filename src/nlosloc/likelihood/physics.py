@@ -75,9 +75,11 @@ class PhysicsConfig:
         its peak by tens of microseconds).
     sigma_azimuth : float
         Of a reflection's direction, rad.
-    azimuth_outlier : float
-        Weight of the outlier part of the direction model (a direction far off
-        still matches at this fraction when the time difference does).
+    direction_outliers : float
+        Fraction of the arrivals whose measured direction is an outlier, drawn
+        uniformly over the circle (arrivals overlapping in time bias the
+        direction map). Measured on the bench's arrivals, the share more than
+        3 ``sigma_azimuth`` off is 0-11 % per suite; see :attr:`azimuth_floor`.
     sigma_loss : float
         Of the measured diffraction loss, dB (spectral estimates of single
         arrivals scatter by a few dB).
@@ -100,6 +102,14 @@ class PhysicsConfig:
         below a perceived path's match, which tells the time and direction too).
     sigma_wall_orientation : float
         Of that wall's angle to the seen walls' (modulo 90 degrees), rad.
+    wall_outliers : float
+        Fraction of the walls not seen, inferred from arrivals, that are not at
+        right angles to the seen ones (their angle uniform over 90 degrees; see
+        :attr:`orientation_floor`). Half: the inference is tried for every
+        arrival no perceived path explains, among which floor and ceiling
+        echoes, diffractions by edges not seen and higher-order paths, whose
+        "wall" has any angle. (0.1 put the pra-reverb median at 2.73 m against
+        2.41 m.)
     max_anchors : int
         Later arrivals (the earliest) each tried as the one whose wall reflection
         fixes the emission time, the first having come off a wall not seen
@@ -118,7 +128,7 @@ class PhysicsConfig:
 
     sigma_time: float = 1.0e-4
     sigma_azimuth: float = np.deg2rad(2.0)
-    azimuth_outlier: float = 0.1
+    direction_outliers: float = 0.1
     sigma_loss: float = 3.0
     floor: float = 1e-4
     unexplained: float = 1e-3
@@ -129,24 +139,56 @@ class PhysicsConfig:
     max_anchors: int = 3
     unseen_wall: float = 0.1
     sigma_wall_orientation: float = np.deg2rad(3.0)
+    wall_outliers: float = 0.5
     wall_continues: float = 0.7
 
     def __post_init__(self):
         require_positive(self, "sigma_time", "sigma_azimuth", "sigma_loss", "floor")
         require_positive(self, "unexplained", "behind_edge_scale", "unseen_wall")
         require_positive(self, "sigma_wall_orientation")
-        require_finite(self, "azimuth_outlier", "wall_margin", "edge_wall_max_db")
+        require_finite(self, "direction_outliers", "wall_outliers")
+        require_finite(self, "wall_margin", "edge_wall_max_db")
         require_finite(self, "specular2_min_db")
         n = self.max_anchors
         if isinstance(n, bool) or not (isinstance(n, int) and n >= 0):
             raise ConfigError("max_anchors: expected a whole number >= 0")
-        if not self.floor < 1 or not 0 <= self.azimuth_outlier < 1:
-            raise ConfigError("floor and azimuth_outlier: expected values in [0, 1)")
+        for name in ("floor", "direction_outliers", "wall_outliers"):
+            if not 0 <= getattr(self, name) < 1:
+                raise ConfigError(
+                    f"{name}: expected a value in [0, 1), got {getattr(self, name)!r}"
+                )
         require_finite(self, "wall_continues")
         if not 0 <= self.wall_continues < 1:
             raise ConfigError(
                 f"wall_continues: expected a value in [0, 1), got {self.wall_continues!r}"
             )
+
+    @property
+    def azimuth_floor(self) -> float:
+        """The direction model's outlier part relative to its inlier peak.
+
+        A robust mixture (e.g. Bishop, *Pattern Recognition and Machine Learning*,
+        2006, Sec. 2.3.7, a Gaussian and a broad component): with outlier share
+        eps and the outliers uniform over 2 pi,
+
+            p(d) = (1 - eps) N(d; 0, sigma) + eps / (2 pi),
+
+        whose ratio to the inlier peak (1 - eps) / (sqrt(2 pi) sigma) is
+        exp(-d^2 / 2 sigma^2) + eps / (1 - eps) * sigma / sqrt(2 pi): about 0.0015
+        for eps = 0.1, sigma = 2 degrees.
+        """
+        eps = self.direction_outliers
+        return eps / (1.0 - eps) * self.sigma_azimuth / np.sqrt(2.0 * np.pi)
+
+    @property
+    def orientation_floor(self) -> float:
+        """The wall-orientation model's outlier part relative to its inlier peak.
+
+        As :attr:`azimuth_floor`, the outliers uniform over 90 degrees:
+        eps / (1 - eps) * sqrt(2 pi) sigma / (pi / 2).
+        """
+        eps = self.wall_outliers
+        return eps / (1.0 - eps) * np.sqrt(2.0 * np.pi) * self.sigma_wall_orientation / (np.pi / 2)
 
 
 def log_physics(
@@ -304,7 +346,7 @@ def log_physics(
             # direction map): a robust mixture keeps the time match's support
             a_p = np.broadcast_to(az_pred, X.shape)[i]
             d_az = np.angle(np.exp(1j * (a_p - az_meas))) / cfg.sigma_azimuth
-            s = path_match(z_t[i], d_az, cfg.azimuth_outlier)
+            s = path_match(z_t[i], d_az, cfg.azimuth_floor)
             match[i] = np.maximum(match[i], s)
             if j in for_loss:
                 better = s > best_s[i]
