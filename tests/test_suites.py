@@ -366,3 +366,31 @@ def test_viewpoints_are_counted_from_the_places_the_clicks_were_heard():
     bins = summarize(res)["suites"]["corridor"]["methods"]["physics"]["by_viewpoints"]
     assert [b["n"] for b in bins] == [2, 1, 1, 1]
     assert [b["median_m"] for b in bins] == pytest.approx([1.5, 0.5, 0.2, 0.1])
+
+
+def test_the_belief_outside_the_room_is_measured():
+    """The posterior's mass on cells whose centres lie outside the outline (issue 13,
+    section 3): a uniform belief on a 1 m x 1 m grid of 10 cm cells, an L-shaped outline
+    holding 3/4 of it (the square less its top-right quarter) and a triangle whose
+    hypotenuse passes between cell centres."""
+    from nlosloc.bench.suites import _mass_outside
+    from nlosloc.filter.grid import Grid
+    from nlosloc.localizer import EventResult
+
+    grid = Grid((0.05, 0.05), (10, 10), 0.1)
+    ev = EventResult(0.0, "nlos", 0.0, 0.0, np.eye(2), posterior=np.full((10, 10), 0.01), grid=grid)
+    ell = [[0, 0], [1, 0], [1, 0.5], [0.5, 0.5], [0.5, 1], [0, 1]]
+    assert _mass_outside(ell, ev) == pytest.approx(0.25, abs=1e-12)
+    # below the line y = x - 0.02 (no centre on it): the 45 cells with x > y
+    tri = [[0, -0.02], [1.02, 1.0], [1.02, -0.02]]
+    assert _mass_outside(tri, ev) == pytest.approx(0.55, abs=1e-12)
+    assert _mass_outside(None, ev) is None
+    assert _mass_outside(ell, EventResult(0.0, "nlos", 0.0, 0.0, np.eye(2))) is None
+    # the summary: median and mean over the cases, after the first and the last event
+    rows = [_fake("rooms", "physics", [1.0, 0.5], [False] * 2, [20.0] * 2, 2) for _ in range(3)]
+    for r, (a, b) in zip(rows, ((0.6, 0.1), (0.4, 0.0), (0.2, 0.5)), strict=True):
+        r["events"][0]["mass_outside"], r["events"][1]["mass_outside"] = a, b
+    mo = summarize(rows)["suites"]["rooms"]["methods"]["physics"]["mass_outside"]
+    assert (mo["n"], mo["first_median"], mo["last_median"]) == (3, pytest.approx(0.4), 0.1)
+    assert mo["first_mean"] == pytest.approx(0.4)
+    assert mo["last_mean"] == pytest.approx(0.2)

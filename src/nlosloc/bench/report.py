@@ -74,6 +74,29 @@ def _binned(rows, key: str, edges) -> list[dict]:
     return out
 
 
+def _mass_outside(results, method: str) -> dict:
+    """Median (and mean) share of the belief outside the room after the first and the last event.
+
+    Over the cases whose events carry ``mass_outside`` (the room's outline known);
+    NaN without any.
+    """
+    first, last = [], []
+    for r in results:
+        v = [e.get("mass_outside") for e in r["events"] if e["method"] == method]
+        v = [x for x in v if x is not None]
+        if v:
+            first.append(v[0])
+            last.append(v[-1])
+    nan = float("nan")
+    return {
+        "n": len(first),
+        "first_median": float(np.median(first)) if first else nan,
+        "first_mean": float(np.mean(first)) if first else nan,
+        "last_median": float(np.median(last)) if last else nan,
+        "last_mean": float(np.mean(last)) if last else nan,
+    }
+
+
 def _last_click(results, method: str) -> list[float]:
     """Per case, the error of the method's last event (the estimate after the last click)."""
     out = []
@@ -134,6 +157,7 @@ def summarize(
                 "missed_clicks": clicks - len(found),
                 "crashed_cases": sum("error" in r["timing"].get(m, {}) for r in rs),
                 "outside_fraction": _fraction([e.get("outside") for e in rows]),
+                "mass_outside": _mass_outside(rs, m),
                 "gross_fraction": float(np.mean([e["error_m"] > 1.0 for e in rows]))
                 if rows
                 else float("nan"),

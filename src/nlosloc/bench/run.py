@@ -190,9 +190,20 @@ def tables(part: str, res) -> list:
                 bins = mv["by_nlos_angle"]
                 if any(b["n"] for b in bins):
                     angle.append((name, m, *(_cell(b) for b in bins)))
-        snr, moving = [], []
+        snr, moving, outside = [], [], []
         for name, v in s["suites"].items():
             for m, mv in v["methods"].items():
+                mo = mv.get("mass_outside", {})
+                if mo.get("n"):
+                    outside.append(
+                        (
+                            name,
+                            m,
+                            str(mo["n"]),
+                            f"{100 * mo['first_median']:.0f} ({100 * mo['first_mean']:.0f})",
+                            f"{100 * mo['last_median']:.0f} ({100 * mo['last_mean']:.0f})",
+                        )
+                    )
                 if any(b["n"] for b in mv["by_snr"]):
                     snr.append((name, m, *(_cell(b) for b in mv["by_snr"])))
                 views = mv.get("by_viewpoints", [])
@@ -227,6 +238,11 @@ def tables(part: str, res) -> list:
                 "median error (m, n) against the viewpoints heard from so far",
                 ("suite", "method", *vheads),
                 moving,
+            ),
+            (
+                "the belief outside the room, median (mean) over the cases, %",
+                ("suite", "method", "cases", "after the first event", "after the last"),
+                outside,
             ),
             ("direction of arrival beside the Cramér–Rao bound", DOA_COLUMNS, doa_rows(s)),
             ("first arrivals against the true paths", ARRIVAL_COLUMNS, arrival_rows(s)),

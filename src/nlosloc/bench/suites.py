@@ -395,12 +395,15 @@ def run_case(case: Case, methods=None, doa: bool = True) -> dict:
             timer.seconds[stage] = shared.seconds[stage]
             timer.calls[stage] = shared.calls[stage]
         t = time.perf_counter()
+        # (the beliefs are kept where the room's outline is known: their mass outside it)
+        outline = recording.meta.get("corners")
         try:
             res = localize(
                 session,
                 dataclasses.replace(cfg0, method=method),
                 timer=timer,
                 observed=observations,
+                keep_beliefs=outline is not None,
             )
         except Exception as crash:  # a crash is a result to report (its clicks count as missed)
             timing[method] = {"error": f"{type(crash).__name__}: {crash}", "frames": frames}
@@ -430,6 +433,7 @@ def run_case(case: Case, methods=None, doa: bool = True) -> dict:
                     "nlos_angle_deg": tr.nlos_angle_deg if tr else float("nan"),
                     "snr_db": float(an.first.snr_db) if an.first is not None else float("nan"),
                     "outside": _outside(recording, e.x, e.y),
+                    "mass_outside": _mass_outside(outline, e),
                     "viewpoints": view,
                 }
             )
@@ -467,6 +471,26 @@ def _outside(recording: Recording, x: float, y: float) -> bool | None:
     if corners is None:
         return None
     return not point_in_polygon(np.array([x, y]), np.asarray(corners, float))
+
+
+def _mass_outside(outline, event: EventResult) -> float | None:
+    """The share of the event's posterior belief on cells outside the room's outline.
+
+    None when the outline (``(V, 2)`` m) is not known or the belief was not kept. A
+    cell is inside when its centre is (the even-odd rule over the outline's edges).
+    """
+    if outline is None or event.posterior is None or event.grid is None:
+        return None
+    poly = np.asarray(outline, float)
+    X, Y = np.meshgrid(event.grid.xs, event.grid.ys)
+    inside = np.zeros(X.shape, dtype=bool)
+    for (xi, yi), (xj, yj) in zip(poly, np.roll(poly, 1, axis=0), strict=True):
+        if yi == yj:
+            continue
+        crosses = (yi > Y) != (yj > Y)
+        inside ^= crosses & (X < (xj - xi) * (Y - yi) / (yj - yi) + xi)
+    total = float(event.posterior.sum())
+    return float(event.posterior[~inside].sum() / total) if total > 0 else None
 
 
 def _analysis(event: EventResult) -> EventAnalysis:
