@@ -47,3 +47,24 @@ def test_first_path_likelihood_of_one_event(benchmark):
     assert np.isfinite(ll).all()
     if benchmark.stats is not None:
         assert benchmark.stats.stats.median < 0.2
+
+
+def test_first_path_likelihood_with_walls_beyond_the_view(benchmark):
+    """The same event with every wall continued 3 m past either end (12 continuations, as
+    :func:`~nlosloc.perception.unseen.wall_extensions` gives where the camera saw little):
+    the direct path and the legs of walls not seen are tested against them too."""
+    xs = np.arange(-1.0, 9.0, 0.05)
+    ys = np.arange(-1.0, 9.0, 0.05)
+    A = np.array([1.5, 6.0])
+    first = np.deg2rad(-60.0)
+    later = [(0.0021, np.deg2rad(-120.0)), (0.0043, np.deg2rad(-20.0)), (0.0065, 2.5)]
+    ext = [
+        Segment(end, end + 3.0 * u, w.normal, 0, float("nan"))
+        for w in WALLS
+        for end, u in ((w.p1, w.direction), (w.p0, -w.direction))
+    ]
+    ll = benchmark(log_first_path, xs, ys, A, first, WALLS, 0.0, later, C, PhysicsConfig(), ext)
+    assert ll.shape == (len(ys), len(xs))
+    assert np.isfinite(ll).all()
+    if benchmark.stats is not None:
+        assert benchmark.stats.stats.median < 0.25
