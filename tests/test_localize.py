@@ -199,3 +199,30 @@ def test_corner_weight_follows_the_evidence_and_stays_open():
     none = {"thin": np.full((4, 4), 1.0), "corner": np.zeros((4, 4))}
     assert w(0.5, none, prior) == pytest.approx(0.05)
     assert w(0.5, {"thin": none["corner"], "corner": none["thin"]}, prior) == 0.95
+
+
+def test_what_the_session_saw_is_the_scans_hits_in_the_map_frame():
+    """The grid covers the robot's path and the scans' hits (``seen_points``): worked by
+    hand for a robot at (1, 2) facing +y (yaw pi / 2), three beams at -0.5, 0 and 0.5 rad
+    of ranges 2, 3 and none, and a second pose later."""
+    from types import SimpleNamespace
+
+    from nlosloc.io import Scan
+    from nlosloc.localizer import seen_points
+
+    poses = np.array([[0.0, 1.0, 2.0, np.pi / 2], [1.0, 1.5, 2.0, np.pi / 2]])
+    scan = Scan(0.5, -0.5, 0.5, np.array([2.0, 3.0, np.nan]), None)
+    session = SimpleNamespace(
+        poses=poses,
+        scans=[scan],
+        pose_at=lambda t: np.array([1.0 + 0.5 * t, 2.0, np.pi / 2]),
+    )
+    seen = seen_points(session)
+    assert [t for t, _ in seen] == [0.0, 0.5, 1.0]
+    np.testing.assert_allclose(seen[0][1], [[1.0, 2.0]])
+    np.testing.assert_allclose(seen[2][1], [[1.5, 2.0]])
+    # at t = 0.5 the robot is at (1.25, 2); beam -0.5 rad points at pi / 2 - 0.5 in the map
+    a = np.pi / 2 - 0.5
+    np.testing.assert_allclose(
+        seen[1][1], [[1.25 + 2 * np.cos(a), 2 + 2 * np.sin(a)], [1.25, 5.0]], atol=1e-12
+    )
