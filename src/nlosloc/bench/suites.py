@@ -37,7 +37,7 @@ from nlosloc.arrays import preset, preset_names
 from nlosloc.bench.catalog import resolve_scene
 from nlosloc.bench.recording import EventTruth, Recording, TruePath, turn_angle_deg
 from nlosloc.sim.channels import mems_channels
-from nlosloc.sim.geometry import point_in_polygon
+from nlosloc.sim.geometry import point_in_polygon, points_in_polygon
 from nlosloc.sim.scene import Event, Scene, SourceConfig
 from nlosloc.sim.simulate import simulate
 
@@ -481,14 +481,8 @@ def _mass_outside(outline, event: EventResult) -> float | None:
     """
     if outline is None or event.posterior is None or event.grid is None:
         return None
-    poly = np.asarray(outline, float)
     X, Y = np.meshgrid(event.grid.xs, event.grid.ys)
-    inside = np.zeros(X.shape, dtype=bool)
-    for (xi, yi), (xj, yj) in zip(poly, np.roll(poly, 1, axis=0), strict=True):
-        if yi == yj:
-            continue
-        crosses = (yi > Y) != (yj > Y)
-        inside ^= crosses & (X < (xj - xi) * (Y - yi) / (yj - yi) + xi)
+    inside = points_in_polygon(X, Y, outline)
     total = float(event.posterior.sum())
     return float(event.posterior[~inside].sum() / total) if total > 0 else None
 

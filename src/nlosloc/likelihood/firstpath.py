@@ -52,6 +52,7 @@ from nlosloc.likelihood.paths import (
     _mirror,
     crosses_walls,
     from_wall,
+    path_crosses,
     path_match,
     second_order_images,
     second_order_legs,
@@ -166,8 +167,7 @@ def unseen_wall(A, x, y, length, azimuth: float, orientation, cfg, extensions=()
     if len(extensions) and ok.any():
         i = np.flatnonzero(ok)
         px, py = A[0] + d[i] * u[0], A[1] + d[i] * u[1]
-        ext = list(extensions)
-        hit = crosses_walls(A[0], A[1], px, py, ext) | crosses_walls(px, py, x[i], y[i], ext)
+        hit = path_crosses([A, (px, py), (x[i], y[i])], list(extensions))
         scale[i[hit]] *= 1.0 - cfg.wall_continues
     if orientation is None:
         return scale

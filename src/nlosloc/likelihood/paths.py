@@ -100,6 +100,17 @@ def crosses_walls(px, py, qx, qy, walls, tol: float = 0.1) -> np.ndarray:
     return out
 
 
+def path_crosses(vertices, walls) -> np.ndarray:
+    """Whether a path through ``vertices`` crosses one of ``walls`` on any of its legs, bool.
+
+    ``vertices`` are ``(x, y)`` pairs (arrays of one shape, or scalars), in order: leg k
+    runs from vertex k to vertex k + 1, tested by :func:`crosses_walls`.
+    """
+    legs = zip(vertices[:-1], vertices[1:], strict=True)
+    out = [crosses_walls(p[0], p[1], q[0], q[1], walls) for p, q in legs]
+    return np.logical_or.reduce(out)
+
+
 def _mirror(p, w) -> np.ndarray:
     """Point ``p`` (2,) mirrored in the line of wall ``w``."""
     p = np.asarray(p, float)
@@ -171,11 +182,7 @@ def second_order_legs(w1, w2, A, E, images, x, y, cfg, others):
     ok &= ok2
     if others and ok.any():
         u = np.flatnonzero(ok)
-        ok[u] = ~(
-            crosses_walls(x[u], y[u], p1x[u], p1y[u], others)
-            | crosses_walls(p1x[u], p1y[u], p2x[u], p2y[u], others)
-            | crosses_walls(p2x[u], p2y[u], A[0], A[1], others)
-        )
+        ok[u] = ~path_crosses([(x[u], y[u]), (p1x[u], p1y[u]), (p2x[u], p2y[u]), A], others)
     return ok, np.arctan2(p2y - A[1], p2x - A[0])
 
 
@@ -221,10 +228,7 @@ def specular(w, A, E, X, Y, cfg, others=()):
     px, py, valid = _crossing(w, E, cfg, X, Y, a_img[0], a_img[1])
     if others and valid.any():
         v = np.flatnonzero(valid)
-        blocked = crosses_walls(X[v], Y[v], px[v], py[v], others) | crosses_walls(
-            px[v], py[v], A[0], A[1], others
-        )
-        valid[v[blocked]] = False
+        valid[v[path_crosses([(X[v], Y[v]), (px[v], py[v]), A], others)]] = False
     l_r = np.hypot(a_img[0] - X, a_img[1] - Y)
     return l_r, np.arctan2(py - A[1], px - A[0]), valid, px, py
 
@@ -279,10 +283,7 @@ def wall_paths(w, A, E, X, Y, r_s, l_d, c, cfg, others=()):
     ok2 &= side > 0
     if others and ok2.any():
         v = np.flatnonzero(ok2)
-        blocked = crosses_walls(X[v], Y[v], hx[v], hy[v], others) | crosses_walls(
-            hx[v], hy[v], E[0], E[1], others
-        )
-        ok2[v[blocked]] = False
+        ok2[v[path_crosses([(X[v], Y[v]), (hx[v], hy[v]), E], others)]] = False
     l_rd = np.hypot(E[0] - xi, E[1] - yi)
     out.append(
         PredictedPath(
@@ -296,7 +297,7 @@ def wall_paths(w, A, E, X, Y, r_s, l_d, c, cfg, others=()):
     # edge then wall: E -> A' crosses the wall at Q
     qx, qy, ok3 = _crossing(w, E, cfg, np.array(E[0]), np.array(E[1]), a_img[0], a_img[1])
     if ok3 and others:
-        ok3 = not (crosses_walls(E[0], E[1], qx, qy, others) | crosses_walls(qx, qy, *A, others))
+        ok3 = not path_crosses([E, (qx, qy), A], others)
     if ok3 and (E - w.p0) @ n > 0:
         dt3 = (np.hypot(*(a_img - E)) - np.hypot(*(A - E))) / c
         az3 = float(np.arctan2(qy - A[1], qx - A[0]))

@@ -152,16 +152,12 @@ class PhysicsConfig:
         n = self.max_anchors
         if isinstance(n, bool) or not (isinstance(n, int) and n >= 0):
             raise ConfigError("max_anchors: expected a whole number >= 0")
-        for name in ("floor", "direction_outliers", "wall_outliers"):
+        require_finite(self, "wall_continues")
+        for name in ("floor", "direction_outliers", "wall_outliers", "wall_continues"):
             if not 0 <= getattr(self, name) < 1:
                 raise ConfigError(
                     f"{name}: expected a value in [0, 1), got {getattr(self, name)!r}"
                 )
-        require_finite(self, "wall_continues")
-        if not 0 <= self.wall_continues < 1:
-            raise ConfigError(
-                f"wall_continues: expected a value in [0, 1), got {self.wall_continues!r}"
-            )
 
     @property
     def azimuth_floor(self) -> float:

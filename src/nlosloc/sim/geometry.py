@@ -194,14 +194,23 @@ def point_in_polygon(p, polygon) -> bool:
     polygon : (V, 2) array
         Vertices in order (either orientation), not repeating the first.
     """
-    x, y = float(p[0]), float(p[1])
+    return bool(points_in_polygon(float(p[0]), float(p[1]), polygon))
+
+
+def points_in_polygon(x, y, polygon) -> np.ndarray:
+    """:func:`point_in_polygon` for many points: ``x``, ``y`` arrays of one shape, m; bool.
+
+    The even-odd rule, edge by edge (vectorised over the points).
+    """
+    x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
     poly = np.asarray(polygon, dtype=float)
-    xi, yi = poly[:, 0], poly[:, 1]
-    xj, yj = np.roll(xi, 1), np.roll(yi, 1)
-    crosses = (yi > y) != (yj > y)
-    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        xint = (xj - xi) * (y - yi) / (yj - yi) + xi
-    return bool(np.count_nonzero(crosses & (x < xint)) % 2 == 1)
+    inside = np.zeros(np.broadcast(x, y).shape, dtype=bool)
+    for (xi, yi), (xj, yj) in zip(poly, np.roll(poly, 1, axis=0), strict=True):
+        if yi == yj:
+            continue  # (a horizontal edge crosses no horizontal ray)
+        crosses = (yi > y) != (yj > y)
+        inside ^= crosses & (x < (xj - xi) * (y - yi) / (yj - yi) + xi)
+    return inside
 
 
 def polygon_signed_area(polygon) -> float:
