@@ -150,18 +150,23 @@ def test_knife_edge_loss_of_a_leg_is_the_band_mean_of_the_fresnel_integrals():
     rng = np.random.default_rng(3)
     n = 4000
     # reflection points on the floor y = 0 and cells beyond the edge, legs passing it closely
-    px, py = rng.uniform(4.0, 7.5, n), np.zeros(n)
-    X, Y = rng.uniform(4.5, 7.9, n), rng.uniform(0.5, 6.0, n)
+    px, py = rng.uniform(1.0, 7.5, n), np.zeros(n)
+    X, Y = rng.uniform(1.0, 7.9, n), rng.uniform(0.5, 6.0, n)
     freqs = np.linspace(700.0, 3800.0, 8)
     got = knife_edge_db(px, py, X, Y, EDGE, freqs, C, np.ones(n, bool))
     E, u = EDGE.point, EDGE.solid_direction
     P, x = np.stack([px, py], 1), np.stack([X, Y], 1)
     leg = x - P
     delta = np.hypot(*(E - P).T) + np.hypot(*(x - E).T) - np.hypot(*leg.T)
-    # blocked when the edge's wall, from E along u, crosses the leg
-    d_e = leg[:, 0] * (E[1] - P[:, 1]) - leg[:, 1] * (E[0] - P[:, 0])
-    d_u = leg[:, 0] * u[1] - leg[:, 1] * u[0]
-    blocked = np.sign(d_e) != np.sign(d_u)
+    # blocked when the edge's wall, the ray y = 2, x < 6 from E along u = (-1, 0), crosses
+    # the leg: the leg P -> x (P on y = 0) meets y = 2 at t = 2 / Y, x = Px + t (X - Px);
+    # a cell below y = 2 is never blocked, though its leg's line meets the ray beyond it
+    assert np.allclose(u, [-1.0, 0.0])
+    assert np.allclose(E, [6.0, 2.0])
+    t = 2.0 / Y
+    blocked = (t < 1.0) & (px + t * (X - px) < 6.0)
+    assert (blocked & (Y < 2.0)).sum() == 0
+    assert ((Y < 2.0) & (X < 6.0)).sum() > 100
     nu = np.where(blocked, 1.0, -1.0)[:, None] * np.sqrt(4 * delta[:, None] * freqs / C)
     s_, c_ = fresnel(nu)
     amp = np.abs(0.5 * (1 + 1j) * ((0.5 - c_) - 1j * (0.5 - s_)))

@@ -57,7 +57,8 @@ def knife_edge_db(px, py, X, Y, edge: Wedge, freqs, c: float, mask):
     The leg from the reflection point P to the cell x passes the edge E with a
     path excess Delta = |P - E| + |E - x| - |P - x|; the Fresnel knife-edge
     parameter is nu = +-sqrt(4 Delta / lambda) (positive when the wall blocks
-    the leg). The reflected wave keeps |F(nu)| of its amplitude, with
+    the leg: the edge's solid, from E along its ``solid_direction``, crosses the
+    leg between P and x). The reflected wave keeps |F(nu)| of its amplitude, with
     F(nu) = (1 + j)/2 [(1/2 - C(nu)) - j (1/2 - S(nu))] (C, S the Fresnel
     integrals): 1 well clear of the edge, 1/2 grazing it, 0 deep behind.
     Averaged in dB over ``freqs``. Only cells in ``mask`` are computed.
@@ -70,10 +71,15 @@ def knife_edge_db(px, py, X, Y, edge: Wedge, freqs, c: float, mask):
     E = edge.point
     leg = x - P
     delta = np.hypot(*(E - P).T) + np.hypot(*(x - E).T) - np.hypot(*leg.T)
-    # the wall from E along u crosses the leg's line when it heads toward it
-    d_e = leg[:, 0] * (E[1] - P[:, 1]) - leg[:, 1] * (E[0] - P[:, 0])
-    d_u = leg[:, 0] * edge.solid_direction[1] - leg[:, 1] * edge.solid_direction[0]
-    sign = np.where(np.sign(d_e) == np.sign(d_u), -1.0, 1.0)
+    # the wall from E along u blocks the leg where it crosses it, E + s u = P + t (x - P)
+    # with s > 0 and 0 < t < 1 (a crossing of the leg's line beyond its ends does not)
+    u = edge.solid_direction
+    w = P - E
+    den = u[0] * leg[:, 1] - u[1] * leg[:, 0]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = (w[:, 0] * leg[:, 1] - w[:, 1] * leg[:, 0]) / den
+        t = (w[:, 0] * u[1] - w[:, 1] * u[0]) / den
+    sign = np.where((s > 0) & (t > 0) & (t < 1), 1.0, -1.0)
     # well clear of the edge (|nu| > 4 at the lowest frequency) the wave is whole (lit) or
     # gone (shadow, taken as 30 dB down); only legs near the edge need the Fresnel integrals
     nu_min = np.sqrt(np.maximum(4.0 * delta * freqs[0] / c, 0.0))
