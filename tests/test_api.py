@@ -138,6 +138,42 @@ def test_config_toml_round_trip_and_errors(tmp_path):
             LocalizeConfig.from_toml(f)
 
 
+def _configs():
+    from nlosloc.audio.config import ArrivalConfig, MultipathConfig
+    from nlosloc.audio.events import EventConfig
+    from nlosloc.audio.frontend import FrontEndConfig
+    from nlosloc.filter.gridfilter import FilterConfig
+    from nlosloc.likelihood.physics import PhysicsConfig
+    from nlosloc.observe import ObserveConfig
+
+    return (ArrivalConfig, MultipathConfig, EventConfig, FrontEndConfig, ObserveConfig) + (
+        PhysicsConfig,
+        FilterConfig,
+        LocalizeConfig,
+    )
+
+
+@pytest.mark.parametrize("cls", _configs(), ids=lambda c: c.__name__)
+def test_every_number_of_every_config_is_checked(cls):
+    """Each numeric setting, set to NaN, is refused with an error that names it (a check
+    dropped from a config's validation, or a new field left unchecked, fails here)."""
+    import dataclasses
+
+    from nlosloc.filter import FilterError
+
+    default = cls()
+    numbers = [
+        f.name
+        for f in dataclasses.fields(cls)
+        if isinstance(getattr(default, f.name), int | float)
+        and not isinstance(getattr(default, f.name), bool)
+    ]
+    assert numbers
+    for name in numbers:
+        with pytest.raises((ConfigError, NlosError, FilterError), match=name):
+            dataclasses.replace(default, **{name: float("nan")})
+
+
 def test_cli_config_evaluate_and_bad_input(chamber_sim, tmp_path, capsys):
     sim = chamber_sim(6)
     s = write_session(sim.session, tmp_path / "s")

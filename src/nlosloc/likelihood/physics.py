@@ -48,6 +48,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from nlosloc.angles import wrap_angle
 from nlosloc.configfile import ConfigError, require_finite, require_positive
 from nlosloc.likelihood.level import HYPOTHESES, loss_paths, predicted_loss, wedge_hypotheses
 from nlosloc.likelihood.paths import (
@@ -316,11 +317,17 @@ def log_physics(
     best_e = np.full(X.shape, -1)
     near_z = np.full(X.shape, np.inf)
     near_e = np.full(X.shape, -1)
+    # each path on the cells where it exists: their indices, its delays and directions there
+    on = []
+    for dt_pred, az_pred, valid, _, _ in entries:
+        v = np.flatnonzero(valid)
+        on.append((v, np.broadcast_to(dt_pred, X.shape)[v], np.broadcast_to(az_pred, X.shape)[v]))
     for j, arrival in enumerate(later):
         az_meas, level = arrival[1], levels[j]
         dt = arrival[0] - first_onset
         match = np.full(X.shape, cfg.unexplained)
-        for e_i, (dt_pred, az_pred, valid, _, kind) in enumerate(entries):  # PredictedPath
+        for e_i, ((v, dt_v, az_v), entry) in enumerate(zip(on, entries, strict=True)):
+            kind = entry.kind
             if kind == "edge-wall" and level is not None and level > cfg.edge_wall_max_db:
                 # the diffracted wave reflected once is no stronger than the first
                 # arrival: a much stronger arrival is not this path
@@ -328,21 +335,21 @@ def log_physics(
             if kind == "specular-2" and level is not None and level < cfg.specular2_min_db:
                 # nor is a much weaker one an undiffracted path
                 continue
-            z_t = (dt - np.broadcast_to(dt_pred, X.shape)) / cfg.sigma_time
+            z_v = np.abs(dt - dt_v) / cfg.sigma_time
             if j in for_loss and kind == "specular":
                 # the first-order specular nearest in delay, for cells no path explains well
-                nearer = valid & (np.abs(z_t) < near_z)
-                near_z[nearer] = np.abs(z_t[nearer])
-                near_e[nearer] = e_i
-            # only cells within 6 sigma of the path's delay can match (1-D)
-            i = np.flatnonzero(valid & (np.abs(z_t) < 6.0))
-            if len(i) == 0:
+                nearer = z_v < near_z[v]
+                near_z[v[nearer]] = z_v[nearer]
+                near_e[v[nearer]] = e_i
+            # only cells within 6 sigma of the path's delay can match
+            k = np.flatnonzero(z_v < 6.0)
+            if len(k) == 0:
                 continue
+            i = v[k]
             # direction errors have a heavy tail (arrivals overlapping in time bias the
             # direction map): a robust mixture keeps the time match's support
-            a_p = np.broadcast_to(az_pred, X.shape)[i]
-            d_az = np.angle(np.exp(1j * (a_p - az_meas))) / cfg.sigma_azimuth
-            s = path_match(z_t[i], d_az, cfg.azimuth_floor)
+            d_az = wrap_angle(az_v[k] - az_meas) / cfg.sigma_azimuth
+            s = path_match(z_v[k], d_az, cfg.azimuth_floor)
             match[i] = np.maximum(match[i], s)
             if j in for_loss:
                 better = s > best_s[i]
