@@ -338,3 +338,28 @@ def test_the_direction_match_is_the_robust_mixture_over_its_inlier_peak():
     assert path_match(2.0, 0.0, cfg.azimuth_floor) == pytest.approx(np.exp(-2.0))
     with pytest.raises(ValueError, match="direction_outliers"):
         PhysicsConfig(direction_outliers=1.0)
+
+
+def test_a_cell_hidden_only_by_a_wall_beyond_the_view_holds_with_its_probability():
+    """The inner wall seen only from x = 1 to 3, its line going on (unseen) to the corner;
+    no later arrival, no loss: the likelihood is the hidden-region weight times the
+    behind-edge prior exp(-r_s^2 / 2 s^2), s = 6 m, relative to the best cell (worked by
+    hand). T's line of sight meets y = 2 at x = 2 + 5 / 4 = 3.25: past the seen part, in
+    view without the continuation (the floor), hidden with q = 0.7 with it:
+    log 0.7 - 0.5 (sqrt(10) / 6)^2 = -0.4956. The cell (6.5, 6) is behind the seen part
+    (x = 2.9): -0.5 (4.031 / 6)^2 = -0.2257 either way. The cell (8.6, 3.4) is hidden by the
+    continuation (x = 4.75; the far wall x = 8 reaches 3.18 > 3 there): q, and its leg to
+    the corner crosses the far wall's continuation above y = 3 (at y = 3.077): 1 - q more,
+    log 0.7 + log 0.3 - 0.5 (2.953 / 6)^2 = -1.682."""
+    inner_seen = seg([1.0, 2.0], [3.0, 2.0])
+    inner_on, far_on = seg([3.0, 2.0], [6.0, 2.0]), seg([8.0, 3.0], [8.0, 9.0])
+    args = (XS, YS, A, EDGE, [inner_seen, FLOOR, FAR], 0.0, [], None, (500, 4000), C)
+    none = log_physics(*args)
+    one = log_physics(*args, extensions=[inner_on])
+    both = log_physics(*args, extensions=[inner_on, far_on])
+    assert _at(none, *T) == pytest.approx(np.log(1e-4), abs=1e-6)
+    assert _at(one, *T) == pytest.approx(-0.4956, abs=2e-3)
+    for field in (none, one, both):
+        assert _at(field, 6.5, 6.0) == pytest.approx(-0.2257, abs=2e-3)
+    assert _at(one, 8.6, 3.4) == pytest.approx(np.log(0.7) - 0.1211, abs=2e-3)
+    assert _at(both, 8.6, 3.4) == pytest.approx(-1.682, abs=2e-3)

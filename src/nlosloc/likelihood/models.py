@@ -249,6 +249,7 @@ class PhysicsModel:
             corner_weight=edges[k].corner_weight,
             parts=True,
             other_edges=[e.point for e in obs.edges],
+            extensions=obs.extensions,
         )
         if "corner" in each:
             w = self.corner_weight(edges[k].corner_weight, each, belief)

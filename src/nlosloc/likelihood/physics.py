@@ -6,7 +6,10 @@ came by) and each perceived wall w (A'_w the array mirrored in it):
 
 * the first arrival must be a diffraction: x lies in the region E hides from A
   (turned past the line of sight A -> E toward the hidden side by
-  psi(x) in (0, psi_max)); cells in plain view get no support;
+  psi(x) in (0, psi_max)), behind a perceived wall, or behind a wall's
+  continuation beyond the camera's view (hidden with the probability q that the
+  wall goes on), with its leg x -> E clear (across a continuation: 1 - q);
+  cells in plain view get no support;
 * the diffraction path is L_d(x) = |x - E| + |E - A|;
 * a reflection off w is L_r(x) = |x - A'_w|, arriving from the point P_w(x)
   where x -> A'_w crosses w, i.e. from the direction of P_w(x) seen from A;
@@ -203,6 +206,7 @@ def log_physics(
     corner_weight: float = 0.5,
     parts: bool = False,
     other_edges=(),
+    extensions=(),
 ):
     """Log-likelihood of the physics model over the grid.
 
@@ -235,6 +239,12 @@ def log_physics(
     other_edges : sequence of (2,) arrays
         The other perceived edges' points, m: a later arrival may be the sound
         diffracted by one of them (a doorway's other jamb, a pillar's other side).
+    extensions : list of Segment
+        The perceived walls' continuations beyond the camera's view
+        (:func:`~nlosloc.perception.unseen.wall_extensions`): a cell whose line of
+        sight to the array crosses one, and no perceived wall, is hidden with
+        probability q = ``cfg.wall_continues``; a cell whose diffraction leg
+        x -> E crosses one reaches the edge with 1 - q.
 
     Returns
     -------
@@ -262,13 +272,24 @@ def log_physics(
     # the diffraction's own leg x -> E must be clear of the perceived walls, and the cell
     # out of the array's sight (behind a perceived wall or within a few cm of the edge's
     # line of sight, where the edge's own wall is seen to end)
-    ok = ~crosses_walls(X, Y, E[0], E[1], walls) & (
-        crosses_walls(A[0], A[1], X, Y, walls) | (psi < np.deg2rad(5.0))
-    )
+    clear = ~crosses_walls(X, Y, E[0], E[1], walls)
+    behind = crosses_walls(A[0], A[1], X, Y, walls) | (psi < np.deg2rad(5.0))
+    # or behind a wall's continuation beyond the camera's view, hidden with probability q
+    maybe = np.zeros(X.shape, bool)
+    if extensions:
+        u = np.flatnonzero(clear & ~behind)
+        maybe[u] = crosses_walls(A[0], A[1], X[u], Y[u], extensions)
+    ok = clear & (behind | maybe)
     # from here on only the cells that can hold the target (1-D)
     keep[keep] = ok
     X, Y, psi, r_s = X[ok], Y[ok], psi[ok], r_s[ok]
-    hidden = np.ones(X.shape, dtype=bool)
+    # the probability that the cell is hidden and its diffraction leg clear: q behind a
+    # continuation alone; the leg across a continuation holds with 1 - q
+    held = np.where(maybe[ok], cfg.wall_continues, 1.0)
+    if extensions:
+        held = held * np.where(
+            crosses_walls(X, Y, E[0], E[1], extensions), 1.0 - cfg.wall_continues, 1.0
+        )
     l_d = r_s + r_r
 
     freqs = np.linspace(band[0], band[1], 8)
@@ -357,7 +378,7 @@ def log_physics(
                 best_e[i[better]] = e_i
         refl *= match
 
-    like = np.where(hidden, refl * np.exp(-0.5 * (r_s / cfg.behind_edge_scale) ** 2), 0.0)
+    like = held * refl * np.exp(-0.5 * (r_s / cfg.behind_edge_scale) ** 2)
     # where no path explains the arrival, the loss is predicted for the first-order specular
     # nearest in delay
     fallback = (best_e < 0) & (near_e >= 0)
