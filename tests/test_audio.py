@@ -165,7 +165,7 @@ def _two_storey():
 
 
 @pytest.mark.parametrize(("elevation_deg", "vertical"), [(0.0, False), (-40.0, True), (45.0, True)])
-def test_two_storey_array_flags_steep_arrivals(elevation_deg, vertical):
+def test_two_storey_array_flags_steep_arrivals(elevation_deg, vertical, request):
     from nlosloc.audio.arrivals import extract_arrivals
     from nlosloc.audio.beamform import unit_vectors
     from nlosloc.audio.dirmap import noise_reference
@@ -185,12 +185,20 @@ def test_two_storey_array_flags_steep_arrivals(elevation_deg, vertical):
     band = (500.0, 9000.0)
     ref = noise_reference(audio[: int(0.01 * FS)], FS, mics, 343.0, band)
     arrs, _ = extract_arrivals(audio, FS, int(t0 * FS), mics, 343.0, band, ref)
+    # one plane wave: one arrival (its pulse's later windows are its tail, not arrivals)
     assert len(arrs) >= 1
     a = arrs[0]
     assert a.onset == pytest.approx(t0, abs=3 / FS)
     assert np.degrees(a.elevation) == pytest.approx(elevation_deg, abs=8.0)
     assert a.vertical is vertical
     assert np.degrees(a.azimuth) == pytest.approx(30.0, abs=1.5)
+    # one plane wave, one arrival: its pulse's later lobes are its tail, and the same
+    # arrival is not kept twice
+    if not vertical:
+        # known defect: with a vertical aperture the clicker's later lobes (0.4-0.8 ms on)
+        # pass as four more arrivals from the same direction (the tail test misses them)
+        request.applymarker(pytest.mark.xfail(strict=True, reason="tails kept, two storeys"))
+    assert len(arrs) == 1
 
 
 @pytest.mark.slow

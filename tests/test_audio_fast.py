@@ -45,6 +45,25 @@ def test_fminbound_takes_scipys_steps(rng):
         assert beamform._fminbound(f, lo, hi, xatol=1e-5) == (r.x, r.fun)
 
 
+def test_fminbound_stops_after_maxfun_evaluations_as_scipy_does():
+    """A function too wiggly to converge in a few steps: with maxfun n, n evaluations and
+    scipy's iterate after its n (options maxiter = n, scipy's function-call bound)."""
+    calls = []
+
+    def f(a):
+        calls.append(a)
+        return float(np.sin(40.0 * a) + 0.1 * a * a)
+
+    for n in (3, 7, 15):
+        calls.clear()
+        got = beamform._fminbound(f, -3.0, 3.0, xatol=1e-9, maxfun=n)
+        assert len(calls) == n
+        r = minimize_scalar(
+            f, bounds=(-3.0, 3.0), method="bounded", options={"xatol": 1e-9, "maxiter": n}
+        )
+        assert got == (r.x, r.fun)
+
+
 @pytest.mark.parametrize("band", [(187.5, 3000.0), (700.0, 21562.5)])
 def test_band_spectra_are_the_fft_at_the_band(rng, band):
     frames = rng.normal(size=(30, 8, 48))

@@ -157,3 +157,22 @@ def test_zoom_reads_the_inverse_transform_at_the_delays_asked():
     one = _zoom(spec[:1], f[:1], t0, dt, n)
     expected = np.exp(2j * np.pi * f[0] * t)[:, None] * spec[:1]
     assert np.abs(one - expected).max() < 1e-12 * np.abs(expected).max()
+
+
+def test_pruning_drops_the_path_that_explains_nothing_and_keeps_the_rest():
+    """Two arrivals fitted, then a third path put where there is no sound (6 ms later, from
+    the opposite side): with the gains solved jointly it explains less than the criterion's
+    penalty and goes; removing either real path would cost far more, so both stay."""
+    from nlosloc.audio.multipath import FittedPath, _penalty, _prune, _solve_gains
+
+    mics = ring(8, 0.1, height=0.0)
+    p = ricker_pulse(FS, 1000.0)
+    p = p / np.abs(p).max()
+    x = mixture(mics, [(0.008, 0.3, p), (0.0125, 1.3, 0.7 * p)], noise=0.01)
+    res = fit(mics, x, (300.0, 3000.0), 0.01, [(0.008 + edge(p), 0.3, 0.0)])
+    assert len(res.paths) == 2
+    spurious = FittedPath(res.paths[1].time + 0.006, 1.3 + np.pi, 0.0, 0j)
+    paths, res.residual = _solve_gains(res, [*res.paths, spurious])
+    assert abs(paths[2].gain) < 0.1 * abs(paths[1].gain)
+    kept = _prune(res, paths, _penalty(res, MultipathConfig()))
+    assert [q.time for q in kept] == [q.time for q in paths[:2]]
