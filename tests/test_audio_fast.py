@@ -225,3 +225,48 @@ def test_onsets_stay_within_the_window_whatever_the_signal():
     # a peak below three noise deviations has no edge: the coarse pick stands
     pulse = np.concatenate([np.zeros(10), [0.5, 1.0, 0.5], np.zeros(10)])
     assert leading_edge(pulse, 8.0, 10.0, 10) == 8.0
+
+
+def test_noise_segment_before_an_event_near_the_start_is_the_first_10_ms():
+    """An event 6 ms into the recording leaves no room before its search window (guard
+    (2 + 5) ms = 336 samples): the noise is taken from the recording's first 10 ms, 480
+    samples; one after a previous event that ended inside the window: the first span."""
+    from nlosloc.audio.frontend import _noise_segment
+
+    audio = np.arange(48000.0)[:, None] * np.ones((1, 4))
+    seg = _noise_segment(audio, FS, 300, 0, 0.1, 0.002)
+    np.testing.assert_array_equal(seg, audio[:480])
+    seg = _noise_segment(audio, FS, 10000, 9900, 0.1, 0.002)
+    np.testing.assert_array_equal(seg, audio[:4800])
+    # room enough: the span before the guard, after the previous event
+    seg = _noise_segment(audio, FS, 20000, 0, 0.1, 0.002)
+    np.testing.assert_array_equal(seg, audio[20000 - 336 - 4800 : 20000 - 336])
+
+
+def test_matched_filter_over_a_few_delays_equals_the_long_transform():
+    """The joint fit's matched filter sums the band's bins directly over a few delays and
+    by the zoomed inverse transform over many: the same values where both are taken."""
+    from nlosloc.arrays import ring
+    from nlosloc.audio.config import MultipathConfig
+    from nlosloc.audio.multipath import _correlations, fit_multipath
+    from nlosloc.sim.signals import ricker_pulse
+
+    mics = ring(8, 0.1, height=0.0)
+    p = ricker_pulse(FS, 1000.0)
+    n = 1440
+    t = np.arange(n) / FS
+    x = np.zeros((n, len(mics)))
+    for m in range(len(mics)):
+        x[:, m] = np.interp(t - 0.008, np.arange(len(p)) / FS, p, left=0, right=0)
+    x += 1e-3 * np.random.default_rng(1).standard_normal(x.shape)
+    nv = 1e-6 * 2 * 2700.0 / FS
+    res = fit_multipath(
+        x, FS, mics, 343.0, (300.0, 3000.0), nv, [(0.0081, 0.0, 0.0)], 0.0081, MultipathConfig()
+    )
+    dirs = np.array([[0.0, 0.0], [1.0, 0.0], [-2.5, 0.0]])
+    few, i0 = _correlations(res, res.data, dirs, 0.0079, 0.0083)
+    many, j0 = _correlations(res, res.data, dirs, 0.0, (res.nfft - 2) / FS)
+    assert few.shape[1] * 8 < res.nfft <= many.shape[1] * 8
+    np.testing.assert_allclose(
+        few, many[:, i0 - j0 : i0 - j0 + few.shape[1]], rtol=1e-9, atol=1e-12
+    )
