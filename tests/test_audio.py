@@ -192,6 +192,8 @@ def test_two_storey_array_flags_steep_arrivals(elevation_deg, vertical, request)
     assert np.degrees(a.elevation) == pytest.approx(elevation_deg, abs=8.0)
     assert a.vertical is vertical
     assert np.degrees(a.azimuth) == pytest.approx(30.0, abs=1.5)
+    # its level on the beam steered to its own elevation: the pulse's own peak, whole
+    assert a.peak == pytest.approx(np.abs(pulse).max(), rel=0.1)
     # one plane wave, one arrival: its pulse's later lobes are its tail, and the same
     # arrival is not kept twice
     if not vertical:
