@@ -259,16 +259,23 @@ def log_physics(
     A = np.asarray(origin, float)
     E = edge.point
     X, Y = np.meshgrid(xs, ys)
-    # NLOS angle of each cell behind the shadow boundary (positive into the hidden side)
+    # NLOS angle of each cell behind the shadow boundary (positive into the hidden side),
+    # psi = atan2(s, c) with c, s the cell's coordinates along the boundary A -> E and
+    # across it toward the hidden side; psi in (0, psi_max) (psi_max < pi) where s > 0
+    # and c sin(psi_max) - s cos(psi_max) > 0, which needs no angle of every cell
     b0 = np.arctan2(*(E - A)[::-1])
-    psi = nlos_angle(edge, b0, X, Y)
     theta_r, psi_max = receiver_angle(A, edge)
-    r_s = np.hypot(X - E[0], Y - E[1])
     r_r = float(np.hypot(*(E - A)))
-    hidden = (psi > 0) & (psi < psi_max) & (r_s > 0.05)
+    vx, vy = X - E[0], Y - E[1]
+    cb, sb = np.cos(b0), np.sin(b0)
+    c_b, s_b = vx * cb + vy * sb, edge.side * (cb * vy - sb * vx)
+    hidden = (s_b > 0) & (c_b * np.sin(psi_max) - s_b * np.cos(psi_max) > 0)
+    hidden &= c_b**2 + s_b**2 > 0.05**2
     # only hidden cells can be supported: compute on them alone (1-D), the rest is the floor
     shape, keep = X.shape, hidden
-    X, Y, psi, r_s = X[keep], Y[keep], psi[keep], r_s[keep]
+    X, Y = X[keep], Y[keep]
+    psi = nlos_angle(edge, b0, X, Y)
+    r_s = np.hypot(X - E[0], Y - E[1])
     # the diffraction's own leg x -> E must be clear of the perceived walls, and the cell
     # out of the array's sight (behind a perceived wall or within a few cm of the edge's
     # line of sight, where the edge's own wall is seen to end)
