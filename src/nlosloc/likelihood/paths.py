@@ -222,7 +222,8 @@ def specular(w, A, E, X, Y, cfg, others=()):
     Through the array mirrored in the wall (A'): the path crosses the wall at P
     (within its extent and margins, :func:`_margins`), neither leg crossing one
     of ``others``. Returns ``(L, bearing, valid, P_x, P_y)``: |x - A'| (m), the
-    bearing of P from A (rad), whether the path exists, and P (m).
+    bearing of P from A (rad; 0 where the path does not exist), whether the path
+    exists, and P (m).
     """
     a_img = _mirror(A, w)
     px, py, valid = _crossing(w, E, cfg, X, Y, a_img[0], a_img[1])
@@ -230,7 +231,11 @@ def specular(w, A, E, X, Y, cfg, others=()):
         v = np.flatnonzero(valid)
         valid[v[path_crosses([(X[v], Y[v]), (px[v], py[v]), A], others)]] = False
     l_r = np.hypot(a_img[0] - X, a_img[1] - Y)
-    return l_r, np.arctan2(py - A[1], px - A[0]), valid, px, py
+    # (the bearing only where the path exists: 0 elsewhere)
+    bearing = np.zeros(np.shape(px))
+    v = np.flatnonzero(valid)
+    bearing.flat[v] = np.arctan2(py.flat[v] - A[1], px.flat[v] - A[0])
+    return l_r, bearing, valid, px, py
 
 
 def path_match(z_t, d_az, floor: float):
