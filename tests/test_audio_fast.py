@@ -270,3 +270,25 @@ def test_matched_filter_over_a_few_delays_equals_the_long_transform():
     np.testing.assert_allclose(
         few, many[:, i0 - j0 : i0 - j0 + few.shape[1]], rtol=1e-9, atol=1e-12
     )
+
+
+def test_wavelet_window_when_the_onset_falls_past_the_envelope_peak():
+    """A Gaussian-enveloped 2 kHz tone peaking at sample 100 (sigma 20 samples), the onset
+    given at 160: from 0.5 ms before it (sample 136) the envelope only falls, so no peak
+    lies inside the search and the search's first sample stands for it. The window runs
+    out either way to a twentieth of the envelope there: back past the true peak, forward
+    to where the Gaussian has fallen by ln 20 more (all worked from the envelope itself)."""
+    from nlosloc.audio.onset import analytic_envelope
+    from nlosloc.audio.wavelet import wavelet_window
+
+    n = np.arange(600)
+    y = np.exp(-0.5 * ((n - 100) / 20.0) ** 2) * np.cos(2 * np.pi * 2000.0 * n / FS)
+    env = analytic_envelope(y)
+    got = wavelet_window(y, FS, 1e-9, 160.0, 0.004, lobe=False)
+    assert got is not None
+    i0, i1 = got
+    ip = 136
+    low = 0.05 * env[ip]
+    assert i0 < 100 < ip < i1
+    assert env[i0] < low <= env[i0 + 1]
+    assert env[i1 - 1] < low <= env[i1 - 2]
