@@ -363,3 +363,28 @@ def test_a_cell_hidden_only_by_a_wall_beyond_the_view_holds_with_its_probability
         assert _at(field, 6.5, 6.0) == pytest.approx(-0.2257, abs=2e-3)
     assert _at(one, 8.6, 3.4) == pytest.approx(np.log(0.7) - 0.1211, abs=2e-3)
     assert _at(both, 8.6, 3.4) == pytest.approx(-1.682, abs=2e-3)
+
+
+def test_the_level_is_predicted_only_for_the_path_that_explains_the_arrival():
+    """Three cells: the first's strongest later arrival is explained best by a path with no
+    level model (another edge's diffraction), the second's by a specular; the third's by
+    none, for which log_physics hands on the nearest specular in delay. The first gets no
+    level prediction (NaN: the nearest specular's level says nothing of another path's);
+    the other two the specular's spreading 20 log10(L_r / L_d) (no reflection point given:
+    no knife-edge term)."""
+    from nlosloc.likelihood.level import loss_paths
+    from nlosloc.likelihood.paths import PredictedPath
+
+    X, Y = np.array([7.0, 7.2, 7.4]), np.array([5.0, 5.0, 5.0])
+    valid = np.ones(3, bool)
+    l_r, l_d = np.array([9.0, 9.5, 10.0]), np.array([7.0, 7.5, 8.0])
+    entries = [
+        PredictedPath(np.zeros(3), 0.1, valid, None, "edge-2"),
+        PredictedPath(np.zeros(3), 0.2, valid, ("specular", l_r, None, None), "specular"),
+    ]
+    best_e, near_e = np.array([0, 1, 1]), np.array([1, 1, 1])
+    freqs = np.array([500.0, 4000.0])
+    spec, img_x, _ = loss_paths(entries, best_e, near_e, X, Y, EDGE, 0.0, l_d, freqs, C)
+    assert np.isnan(spec[0])
+    np.testing.assert_allclose(spec[1:], 20 * np.log10(l_r[1:] / l_d[1:]), rtol=1e-12)
+    assert np.all(np.isnan(img_x))

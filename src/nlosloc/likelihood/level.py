@@ -50,9 +50,11 @@ def loss_paths(entries, best_e, near_e, X, Y, edge, b0, l_d, freqs, c):
     """What each cell's level prediction rests on, whatever the edge turns out to be.
 
     The path is the one that explains the strongest later arrival best
-    (``best_e``); where it predicts nothing (edge then wall, or wall then edge
-    from an image on the lit side, which the tables do not hold), the
-    first-order specular nearest in delay (``near_e``). Returns ``spec`` (dB,
+    (``best_e``). Where it has no level model (edge then wall, another edge, or
+    wall then edge from an image on the lit side, which the tables do not hold)
+    the cue predicts nothing there: another path's level says nothing of this
+    one's. Where no path explains the arrival (``best_e`` < 0), the first-order
+    specular nearest in delay (``near_e``) stands for it. Returns ``spec`` (dB,
     NaN where the path is no specular): 20 log10(L_r / L_d) + K, with K the
     knife-edge weakening of a first-order reflection whose last leg passes
     near the edge; and ``img_x``, ``img_y`` (m, NaN elsewhere): the cell's
@@ -63,12 +65,12 @@ def loss_paths(entries, best_e, near_e, X, Y, edge, b0, l_d, freqs, c):
     for e_i in np.unique(best_e[best_e >= 0]).tolist():
         model, on = entries[e_i].model, best_e == e_i
         if model is None:
-            use[on] = near_e[on]
+            use[on] = -1
         elif model[0] == "wall-edge":
             xi, yi = model[1][on], model[2][on]
             lit = nlos_angle(edge, b0, xi, yi) <= 0
             idx = np.flatnonzero(on)
-            use[idx[lit]] = near_e[idx[lit]]
+            use[idx[lit]] = -1
             img_x[idx[~lit]], img_y[idx[~lit]] = xi[~lit], yi[~lit]
     spec = np.full(X.shape, np.nan)
     for e_i in np.unique(use[use >= 0]).tolist():
