@@ -292,3 +292,48 @@ def test_wavelet_window_when_the_onset_falls_past_the_envelope_peak():
     assert i0 < 100 < ip < i1
     assert env[i0] < low <= env[i0 + 1]
     assert env[i1 - 1] < low <= env[i1 - 2]
+
+
+def test_a_click_at_the_first_sample_is_an_event_from_sample_0():
+    """A 1 ms Hann click at the recording's first sample, in noise 60 dB down: the centred
+    smoothed power crosses the threshold from the very first sample, and so the event
+    starts there."""
+    rng = np.random.default_rng(2)
+    x = 1e-3 * rng.standard_normal((int(FS), 4))
+    x[:48] += np.hanning(48)[:, None]
+    ev = events.detect_events(x, FS)
+    assert len(ev) == 1
+    assert ev[0].start == 0
+
+
+def test_overlap_mask_bars_a_new_path_within_a_resolution_cell_of_one_fitted():
+    """A fitted path at (t_p, az_p): a new path may not be put within half the inverse
+    bandwidth of it from its own direction (the same path twice), however strong the
+    matched filter there; from 90 degrees away, or 2 ms later, it may."""
+    from nlosloc.arrays import ring
+    from nlosloc.audio.config import MultipathConfig
+    from nlosloc.audio.multipath import _cell, _overlap_mask, fit_multipath
+    from nlosloc.sim.signals import ricker_pulse
+
+    mics = ring(8, 0.1, height=0.0)
+    p = ricker_pulse(FS, 1000.0)
+    n = 1440
+    t = np.arange(n) / FS
+    x = np.zeros((n, len(mics)))
+    for m in range(len(mics)):
+        x[:, m] = np.interp(t - 0.008, np.arange(len(p)) / FS, p, left=0, right=0)
+    x += 1e-3 * np.random.default_rng(1).standard_normal(x.shape)
+    nv = 1e-6 * 2 * 2700.0 / FS
+    cfg = MultipathConfig()
+    fit = fit_multipath(x, FS, mics, 343.0, (300.0, 3000.0), nv, [(0.0081, 0.0, 0.0)], 0.0081, cfg)
+    path = fit.paths[0]
+    dirs = np.array([[path.azimuth, path.elevation], [path.azimuth + np.pi / 2, path.elevation]])
+    i0 = int(round(path.time * FS)) - 200
+    cc = np.full((2, 400), 10.0 * abs(path.gain), complex)  # strong everywhere
+    ok = _overlap_mask(fit, cc, i0, dirs, [path], cfg)
+    times = (i0 + np.arange(400)) / FS
+    same = np.abs(times - path.time) < _cell(fit)
+    assert same.sum() >= 3
+    assert not ok[0, same].any()
+    assert ok[0, ~same].all()
+    assert ok[1].all()
