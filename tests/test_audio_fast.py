@@ -337,3 +337,39 @@ def test_overlap_mask_bars_a_new_path_within_a_resolution_cell_of_one_fitted():
     assert not ok[0, same].any()
     assert ok[0, ~same].all()
     assert ok[1].all()
+
+
+def test_a_copys_score_is_the_residual_energy_it_removes():
+    """The joint fit scores a candidate copy by the energy it would explain: for the copy
+    A_m(f) = W(f) exp(-j 2 pi f (t - a_m)) (a_m the plane wave's advance at mic m) and its
+    best gain, E(R) - E(R - g A) = |<A, R>|^2 / <A, A>, built here from the array geometry
+    directly, at the matched filter's own peak over a delay grid."""
+    from nlosloc.arrays import ring
+    from nlosloc.audio.beamform import plane_wave_advance
+    from nlosloc.audio.config import MultipathConfig
+    from nlosloc.audio.multipath import _correlations, _peak, fit_multipath
+    from nlosloc.sim.signals import ricker_pulse
+
+    mics = ring(8, 0.1, height=0.0)
+    p = ricker_pulse(FS, 1000.0)
+    n = 1440
+    t = np.arange(n) / FS
+    az = 0.7
+    adv = plane_wave_advance(mics, 343.0, az)[0]
+    x = np.zeros((n, len(mics)))
+    for m in range(len(mics)):
+        x[:, m] = np.interp(t - 0.008 + adv[m], np.arange(len(p)) / FS, p, left=0, right=0)
+    x += 1e-3 * np.random.default_rng(1).standard_normal(x.shape)
+    nv = 1e-6 * 2 * 2700.0 / FS
+    fit = fit_multipath(
+        x, FS, mics, 343.0, (300.0, 3000.0), nv, [(0.0081, az, 0.0)], 0.0081, MultipathConfig()
+    )
+    dirs = np.array([[az, 0.0]])
+    R = fit.data
+    cc, i0 = _correlations(fit, R, dirs, 0.006, 0.011)
+    score = _peak(fit, cc, i0, dirs)[0]
+    t_grid = (i0 + int(np.argmax(np.abs(cc[0])))) / FS
+    f = fit.freqs[:, None]
+    A = fit.wavelet[:, None] * np.exp(-2j * np.pi * f * (t_grid - adv[None, :]))
+    explained = abs(np.vdot(A, R)) ** 2 / np.vdot(A, A).real
+    assert score == pytest.approx(explained, rel=1e-6)
