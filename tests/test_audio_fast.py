@@ -373,3 +373,20 @@ def test_a_copys_score_is_the_residual_energy_it_removes():
     A = fit.wavelet[:, None] * np.exp(-2j * np.pi * f * (t_grid - adv[None, :]))
     explained = abs(np.vdot(A, R)) ** 2 / np.vdot(A, A).real
     assert score == pytest.approx(explained, rel=1e-6)
+
+
+def test_arrival_spectrum_is_the_fft_of_the_window_with_its_last_quarter_tapered(rng):
+    """The docstring's definition written out: the first ``length`` samples, the last
+    quarter of them (25 of 100) faded by the falling half of a 50-point Hann window, the
+    1024-point FFT's magnitude in dB at the bins within the band."""
+    from nlosloc.audio.spectra import arrival_spectrum
+
+    y = rng.normal(size=300)
+    w = np.ones(100)
+    w[75:] = np.hanning(50)[25:]
+    spec = np.abs(np.fft.rfft(y[:100] * w, 1024))
+    f = np.fft.rfftfreq(1024, 1 / FS)
+    sel = (f >= 500.0) & (f <= 8000.0)
+    got_f, got_db = arrival_spectrum(y, FS, (500.0, 8000.0), 100)
+    np.testing.assert_array_equal(got_f, f[sel])
+    np.testing.assert_allclose(got_db, 20 * np.log10(spec[sel]), rtol=1e-12)
