@@ -390,3 +390,37 @@ def test_arrival_spectrum_is_the_fft_of_the_window_with_its_last_quarter_tapered
     got_f, got_db = arrival_spectrum(y, FS, (500.0, 8000.0), 100)
     np.testing.assert_array_equal(got_f, f[sel])
     np.testing.assert_allclose(got_db, 20 * np.log10(spec[sel]), rtol=1e-12)
+
+
+def test_the_best_new_path_is_not_the_fitted_one_again():
+    """Searched on the data themselves (the fitted path not taken out), the matched filter
+    peaks at the fitted path; the search for a new one must look elsewhere: at least a
+    resolution cell away in delay, or off its direction."""
+    from nlosloc.arrays import ring
+    from nlosloc.audio.beamform import plane_wave_advance
+    from nlosloc.audio.config import MultipathConfig
+    from nlosloc.audio.multipath import _best, _cell, fit_multipath
+    from nlosloc.sim.signals import ricker_pulse
+
+    mics = ring(8, 0.1, height=0.0)
+    p = ricker_pulse(FS, 1000.0)
+    n = 1440
+    t = np.arange(n) / FS
+    adv = plane_wave_advance(mics, 343.0, 0.7)[0]
+    x = np.zeros((n, len(mics)))
+    for m in range(len(mics)):
+        x[:, m] = np.interp(t - 0.008 + adv[m], np.arange(len(p)) / FS, p, left=0, right=0)
+    x += 1e-3 * np.random.default_rng(1).standard_normal(x.shape)
+    nv = 1e-6 * 2 * 2700.0 / FS
+    cfg = MultipathConfig()
+    fit = fit_multipath(x, FS, mics, 343.0, (300.0, 3000.0), nv, [(0.0081, 0.7, 0.0)], 0.0081, cfg)
+    assert len(fit.paths) == 1
+    path = fit.paths[0]
+    dirs = np.column_stack([np.linspace(-0.3, 0.3, 13) + path.azimuth, np.zeros(13)])
+    free = _best(fit, fit.data, dirs, path.time - 1e-3, path.time + 1e-3)
+    assert abs(free[1] - path.time) < _cell(fit)  # alone, the peak is the path itself
+    _, t_new, az_new, _, _ = _best(
+        fit, fit.data, dirs, path.time - 1e-3, path.time + 1e-3, [path], cfg
+    )
+    off_direction = abs(np.angle(np.exp(1j * (az_new - path.azimuth)))) >= cfg.overlap_direction
+    assert abs(t_new - path.time) >= _cell(fit) or off_direction
