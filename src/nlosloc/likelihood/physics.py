@@ -122,7 +122,8 @@ class PhysicsConfig:
         Probability that a perceived wall goes on past an end where the map has
         not seen free space (beyond the camera's view): a path that crosses such a
         continuation (:func:`~nlosloc.perception.unseen.wall_extensions`) is
-        blocked with this probability.
+        blocked with this probability, and a cell whose line of sight to the
+        array crosses only a continuation is hidden with it (both models).
     specular2_min_db : float
         An arrival weaker than the first by more than this (dB) is not a
         second-order specular: that path is not diffracted, so it loses to the
