@@ -243,26 +243,36 @@ def test_noise_segment_before_an_event_near_the_start_is_the_first_10_ms():
     np.testing.assert_array_equal(seg, audio[20000 - 336 - 4800 : 20000 - 336])
 
 
-def test_matched_filter_over_a_few_delays_equals_the_long_transform():
-    """The joint fit's matched filter sums the band's bins directly over a few delays and
-    by the zoomed inverse transform over many: the same values where both are taken."""
+def _ricker_fit(az: float):
+    """A 1 kHz Ricker plane wave from ``az`` at 8 ms on the 8-mic ring, in noise 60 dB
+    down, and the joint fit of it: ``(fit, mics, advances)``."""
     from nlosloc.arrays import ring
+    from nlosloc.audio.beamform import plane_wave_advance
     from nlosloc.audio.config import MultipathConfig
-    from nlosloc.audio.multipath import _correlations, fit_multipath
+    from nlosloc.audio.multipath import fit_multipath
     from nlosloc.sim.signals import ricker_pulse
 
     mics = ring(8, 0.1, height=0.0)
     p = ricker_pulse(FS, 1000.0)
     n = 1440
     t = np.arange(n) / FS
+    adv = plane_wave_advance(mics, 343.0, az)[0]
     x = np.zeros((n, len(mics)))
     for m in range(len(mics)):
-        x[:, m] = np.interp(t - 0.008, np.arange(len(p)) / FS, p, left=0, right=0)
+        x[:, m] = np.interp(t - 0.008 + adv[m], np.arange(len(p)) / FS, p, left=0, right=0)
     x += 1e-3 * np.random.default_rng(1).standard_normal(x.shape)
     nv = 1e-6 * 2 * 2700.0 / FS
-    res = fit_multipath(
-        x, FS, mics, 343.0, (300.0, 3000.0), nv, [(0.0081, 0.0, 0.0)], 0.0081, MultipathConfig()
-    )
+    init = [(0.0081, az, 0.0)]
+    fit = fit_multipath(x, FS, mics, 343.0, (300.0, 3000.0), nv, init, 0.0081, MultipathConfig())
+    return fit, mics, adv
+
+
+def test_matched_filter_over_a_few_delays_equals_the_long_transform():
+    """The joint fit's matched filter sums the band's bins directly over a few delays and
+    by the zoomed inverse transform over many: the same values where both are taken."""
+    from nlosloc.audio.multipath import _correlations
+
+    res, _, _ = _ricker_fit(0.0)
     dirs = np.array([[0.0, 0.0], [1.0, 0.0], [-2.5, 0.0]])
     few, i0 = _correlations(res, res.data, dirs, 0.0079, 0.0083)
     many, j0 = _correlations(res, res.data, dirs, 0.0, (res.nfft - 2) / FS)
@@ -310,22 +320,11 @@ def test_overlap_mask_bars_a_new_path_within_a_resolution_cell_of_one_fitted():
     """A fitted path at (t_p, az_p): a new path may not be put within half the inverse
     bandwidth of it from its own direction (the same path twice), however strong the
     matched filter there; from 90 degrees away, or 2 ms later, it may."""
-    from nlosloc.arrays import ring
     from nlosloc.audio.config import MultipathConfig
-    from nlosloc.audio.multipath import _cell, _overlap_mask, fit_multipath
-    from nlosloc.sim.signals import ricker_pulse
+    from nlosloc.audio.multipath import _cell, _overlap_mask
 
-    mics = ring(8, 0.1, height=0.0)
-    p = ricker_pulse(FS, 1000.0)
-    n = 1440
-    t = np.arange(n) / FS
-    x = np.zeros((n, len(mics)))
-    for m in range(len(mics)):
-        x[:, m] = np.interp(t - 0.008, np.arange(len(p)) / FS, p, left=0, right=0)
-    x += 1e-3 * np.random.default_rng(1).standard_normal(x.shape)
-    nv = 1e-6 * 2 * 2700.0 / FS
     cfg = MultipathConfig()
-    fit = fit_multipath(x, FS, mics, 343.0, (300.0, 3000.0), nv, [(0.0081, 0.0, 0.0)], 0.0081, cfg)
+    fit, _, _ = _ricker_fit(0.0)
     path = fit.paths[0]
     dirs = np.array([[path.azimuth, path.elevation], [path.azimuth + np.pi / 2, path.elevation]])
     i0 = int(round(path.time * FS)) - 200
@@ -344,26 +343,10 @@ def test_a_copys_score_is_the_residual_energy_it_removes():
     A_m(f) = W(f) exp(-j 2 pi f (t - a_m)) (a_m the plane wave's advance at mic m) and its
     best gain, E(R) - E(R - g A) = |<A, R>|^2 / <A, A>, built here from the array geometry
     directly, at the matched filter's own peak over a delay grid."""
-    from nlosloc.arrays import ring
-    from nlosloc.audio.beamform import plane_wave_advance
-    from nlosloc.audio.config import MultipathConfig
-    from nlosloc.audio.multipath import _correlations, _peak, fit_multipath
-    from nlosloc.sim.signals import ricker_pulse
+    from nlosloc.audio.multipath import _correlations, _peak
 
-    mics = ring(8, 0.1, height=0.0)
-    p = ricker_pulse(FS, 1000.0)
-    n = 1440
-    t = np.arange(n) / FS
     az = 0.7
-    adv = plane_wave_advance(mics, 343.0, az)[0]
-    x = np.zeros((n, len(mics)))
-    for m in range(len(mics)):
-        x[:, m] = np.interp(t - 0.008 + adv[m], np.arange(len(p)) / FS, p, left=0, right=0)
-    x += 1e-3 * np.random.default_rng(1).standard_normal(x.shape)
-    nv = 1e-6 * 2 * 2700.0 / FS
-    fit = fit_multipath(
-        x, FS, mics, 343.0, (300.0, 3000.0), nv, [(0.0081, az, 0.0)], 0.0081, MultipathConfig()
-    )
+    fit, _, adv = _ricker_fit(az)
     dirs = np.array([[az, 0.0]])
     R = fit.data
     cc, i0 = _correlations(fit, R, dirs, 0.006, 0.011)
@@ -396,24 +379,11 @@ def test_the_best_new_path_is_not_the_fitted_one_again():
     """Searched on the data themselves (the fitted path not taken out), the matched filter
     peaks at the fitted path; the search for a new one must look elsewhere: at least a
     resolution cell away in delay, or off its direction."""
-    from nlosloc.arrays import ring
-    from nlosloc.audio.beamform import plane_wave_advance
     from nlosloc.audio.config import MultipathConfig
-    from nlosloc.audio.multipath import _best, _cell, fit_multipath
-    from nlosloc.sim.signals import ricker_pulse
+    from nlosloc.audio.multipath import _best, _cell
 
-    mics = ring(8, 0.1, height=0.0)
-    p = ricker_pulse(FS, 1000.0)
-    n = 1440
-    t = np.arange(n) / FS
-    adv = plane_wave_advance(mics, 343.0, 0.7)[0]
-    x = np.zeros((n, len(mics)))
-    for m in range(len(mics)):
-        x[:, m] = np.interp(t - 0.008 + adv[m], np.arange(len(p)) / FS, p, left=0, right=0)
-    x += 1e-3 * np.random.default_rng(1).standard_normal(x.shape)
-    nv = 1e-6 * 2 * 2700.0 / FS
     cfg = MultipathConfig()
-    fit = fit_multipath(x, FS, mics, 343.0, (300.0, 3000.0), nv, [(0.0081, 0.7, 0.0)], 0.0081, cfg)
+    fit, _, _ = _ricker_fit(0.7)
     assert len(fit.paths) == 1
     path = fit.paths[0]
     dirs = np.column_stack([np.linspace(-0.3, 0.3, 13) + path.azimuth, np.zeros(13)])
