@@ -382,9 +382,9 @@ def test_the_level_is_predicted_only_for_the_path_that_explains_the_arrival():
         PredictedPath(np.zeros(3), 0.1, valid, None, "edge-2"),
         PredictedPath(np.zeros(3), 0.2, valid, ("specular", l_r, None, None), "specular"),
     ]
-    best_e, near_e = np.array([0, 1, 1]), np.array([1, 1, 1])
+    best_e = np.array([0, 1, 1])
     freqs = np.array([500.0, 4000.0])
-    spec, img_x, _ = loss_paths(entries, best_e, near_e, X, Y, EDGE, 0.0, l_d, freqs, C)
+    spec, img_x, _ = loss_paths(entries, best_e, X, Y, EDGE, 0.0, l_d, freqs, C)
     assert np.isnan(spec[0])
     np.testing.assert_allclose(spec[1:], 20 * np.log10(l_r[1:] / l_d[1:]), rtol=1e-12)
     assert np.all(np.isnan(img_x))

@@ -46,15 +46,15 @@ def wedge_hypotheses(edge: Wedge, origin) -> list[tuple[Wedge, float]]:
 HYPOTHESES = ("thin", "corner")
 
 
-def loss_paths(entries, best_e, near_e, X, Y, edge, b0, l_d, freqs, c):
+def loss_paths(entries, best_e, X, Y, edge, b0, l_d, freqs, c):
     """What each cell's level prediction rests on, whatever the edge turns out to be.
 
     The path is the one that explains the strongest later arrival best
     (``best_e``). Where it has no level model (edge then wall, another edge, or
     wall then edge from an image on the lit side, which the tables do not hold)
     the cue predicts nothing there: another path's level says nothing of this
-    one's. Where no path explains the arrival (``best_e`` < 0), the first-order
-    specular nearest in delay (``near_e``) stands for it. Returns ``spec`` (dB,
+    one's. (Where no path explains the arrival, :func:`log_physics` hands on the
+    first-order specular nearest in delay as ``best_e``.) Returns ``spec`` (dB,
     NaN where the path is no specular): 20 log10(L_r / L_d) + K, with K the
     knife-edge weakening of a first-order reflection whose last leg passes
     near the edge; and ``img_x``, ``img_y`` (m, NaN elsewhere): the cell's

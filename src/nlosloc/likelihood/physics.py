@@ -58,7 +58,6 @@ from nlosloc.likelihood.paths import (
     PredictedPath,
     crosses_walls,
     from_wall,
-    nlos_angle,
     path_match,
     receiver_angle,
     second_order_paths,
@@ -274,9 +273,8 @@ def log_physics(
     hidden &= c_b**2 + s_b**2 > 0.05**2
     # only hidden cells can be supported: compute on them alone (1-D), the rest is the floor
     shape, keep = X.shape, hidden
-    X, Y = X[keep], Y[keep]
-    psi = nlos_angle(edge, b0, X, Y)
-    r_s = np.hypot(X - E[0], Y - E[1])
+    X, Y, c_b, s_b = X[keep], Y[keep], c_b[keep], s_b[keep]
+    psi, r_s = np.arctan2(s_b, c_b), np.hypot(c_b, s_b)
     # the diffraction's own leg x -> E must be clear of the perceived walls, and the cell
     # out of the array's sight (behind a perceived wall or within a few cm of the edge's
     # line of sight, where the edge's own wall is seen to end)
@@ -394,7 +392,7 @@ def log_physics(
     if loss_db is not None:
         # marginalised over what the edge may be (a thin end or a corner); under a corner
         # hypothesis the cells past its hidden face cannot hold the target
-        spec, img_x, img_y = loss_paths(entries, best_e, near_e, X, Y, edge, b0, l_d, freqs, c)
+        spec, img_x, img_y = loss_paths(entries, best_e, X, Y, edge, b0, l_d, freqs, c)
         hyps = wedge_hypotheses(edge, A)
         if len(hyps) > 1:
             w = float(np.clip(corner_weight, 0.0, 1.0))
