@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from nlosloc.checks import Finding, check_session
 from nlosloc.configfile import config_to_dict, config_to_toml, load_config
 from nlosloc.errors import NlosError
 from nlosloc.evaluate import RESULT_FORMAT
@@ -23,9 +24,11 @@ from nlosloc.filter import (
     Grid,
     GridFilter,
     UpdateReport,
+    credible_areas,
     mean_cov,
     regrid,
     resample_nearest,
+    sigma_radius,
 )
 from nlosloc.io import Scan
 from nlosloc.likelihood.models import AuditoryModel, DirectModel, PaperModel, PhysicsModel
@@ -33,6 +36,7 @@ from nlosloc.likelihood.physics import PhysicsConfig
 from nlosloc.likelihood.visual import log_camera
 from nlosloc.observe import EventObservation, ObserveConfig, observe_session
 from nlosloc.timing import stage
+from nlosloc.verdict import Verdict, VerdictConfig, event_reasons, evidence
 
 METHODS = ("physics", "paper", "direct-only", "visual-only")
 
@@ -74,6 +78,10 @@ class LocalizeConfig:
         Probability of detection when the session does not give it.
     observe : ObserveConfig
     physics : PhysicsConfig
+    verdict : VerdictConfig
+        When an event's estimate is ``ok``, ``uncertain`` or ``abstain``.
+    credible_levels : tuple of float
+        Levels of the HPD credible regions reported per event, each in (0, 1).
     """
 
     method: str = "physics"
@@ -89,6 +97,8 @@ class LocalizeConfig:
     p_detect: float = 0.9
     observe: ObserveConfig = field(default_factory=ObserveConfig)
     physics: PhysicsConfig = field(default_factory=PhysicsConfig)
+    verdict: VerdictConfig = field(default_factory=VerdictConfig)
+    credible_levels: tuple[float, ...] = (0.5, 0.9)
 
     def __post_init__(self):
         if self.method not in METHODS:
@@ -104,6 +114,10 @@ class LocalizeConfig:
             raise NlosError("ray_range_scale and detection_sigma must be > 0")
         if not 0 < self.p_detect <= 1:
             raise NlosError(f"p_detect: expected a probability in (0, 1], got {self.p_detect}")
+        if not all(0 < float(a) < 1 for a in self.credible_levels):
+            raise NlosError(
+                f"credible_levels: expected levels in (0, 1), got {self.credible_levels}"
+            )
 
     @classmethod
     def from_toml(cls, path) -> LocalizeConfig:
@@ -123,6 +137,10 @@ class EventResult:
     :class:`~nlosloc.filter.estimates.Mode`) and ``cov`` the belief's second
     moment about it; ``mean`` is the belief's mean, which for a multimodal
     belief lies between the modes; ``modes`` are all modes, heaviest first.
+    ``verdict`` says whether to act on ``x``, ``y`` (:mod:`nlosloc.verdict`),
+    ``sigma`` is the 1-sigma radius of ``cov`` (m), ``credible`` the area (m^2)
+    of the belief's HPD region per level, ``evidence`` what the estimate
+    stands on (:func:`nlosloc.verdict.evidence`).
     """
 
     t: float
@@ -139,6 +157,10 @@ class EventResult:
     posterior: np.ndarray | None = None
     report: UpdateReport | None = None
     grid: Grid | None = None
+    verdict: Verdict | None = None
+    sigma: float = float("nan")
+    credible: dict = field(default_factory=dict)
+    evidence: dict | None = None
 
     def to_json(self) -> dict:
         """The spec's entry plus our extra keys (readers ignore those they do not know)."""
@@ -148,6 +170,15 @@ class EventResult:
             "x": float(self.x),
             "y": float(self.y),
             "cov": np.asarray(self.cov, dtype=float).tolist(),
+        }
+        if self.verdict is not None:
+            out["status"] = self.verdict.status
+            out["reasons"] = [r.to_json() for r in self.verdict.reasons]
+        out |= {
+            "sigma_m": float(self.sigma),
+            "credible": [
+                {"level": float(k), "area_m2": float(v)} for k, v in sorted(self.credible.items())
+            ],
             "entropy": float(self.entropy),
             "estimate": "heaviest mode",
             "modes": [
@@ -164,6 +195,8 @@ class EventResult:
             out["mean"] = {"x": float(self.mean[0]), "y": float(self.mean[1])}
         if self.report is not None and self.report.downweighted:
             out["downweighted"] = str(self.report.reason)
+        if self.evidence is not None:
+            out["evidence"] = self.evidence
         return out
 
 
@@ -175,12 +208,19 @@ class LocalizeResult:
     grid: Grid
     config: LocalizeConfig
     final_belief: np.ndarray
+    findings: list[Finding] = field(default_factory=list)
 
     def to_json(self) -> dict:
-        """``nlosloc-result/1``."""
+        """``nlosloc-result/1``: the events, the session checks' ``warnings``, the config."""
+        counts = {
+            s: sum(e.verdict is not None and e.verdict.status == s for e in self.events)
+            for s in ("ok", "uncertain", "abstain")
+        }
         return {
             "format": RESULT_FORMAT,
             "method": self.config.method,
+            "status": counts,
+            "warnings": [f.to_json() for f in self.findings],
             "events": [e.to_json() for e in self.events],
             "config": config_to_dict(self.config),
         }
@@ -323,6 +363,9 @@ class Localizer:
     timer : nlosloc.timing.StageTimer, optional
     model : AuditoryModel, optional
         An auditory model of one's own, in place of ``cfg.method``'s.
+    findings : sequence of Finding, optional
+        The session checks' findings (:func:`nlosloc.checks.check_session`):
+        each event they cover is not ``ok``.
     """
 
     def __init__(
@@ -333,6 +376,7 @@ class Localizer:
         keep_beliefs: bool = False,
         timer=None,
         model: AuditoryModel | None = None,
+        findings=(),
     ):
         self.session = session
         self.cfg = cfg = cfg or LocalizeConfig()
@@ -344,6 +388,7 @@ class Localizer:
         self.timer = timer
         self.p_detect = session.p_detect if session.p_detect is not None else cfg.p_detect
         self.events: list[EventResult] = []
+        self.findings = list(findings)
         self._growing = _GrowingGrid(session, cfg)
         self._known = np.zeros((0, 2))
         self._started = False
@@ -443,6 +488,23 @@ class Localizer:
         with stage(self.timer, "filter"):
             report = f.update_log(loglik) if loglik is not None else None
             est = f.estimate()
+        # how far to trust it: the belief's spread and credible regions, and the verdict
+        with stage(self.timer, "verdict"):
+            sigma = sigma_radius(est.point_cov)
+            levels = tuple(self.cfg.credible_levels)
+            areas = credible_areas(f.belief, self.grid, levels)
+            reasons = event_reasons(
+                obs,
+                est,
+                sigma,
+                loglik,
+                max_range=self.session.max_range,
+                findings=self.findings,
+                downweighted=str(report.reason)
+                if report is not None and report.downweighted
+                else None,
+                cfg=self.cfg.verdict,
+            )
         res = EventResult(
             grid=self.grid,
             t=obs.t,
@@ -458,6 +520,10 @@ class Localizer:
             prior=prior,
             posterior=f.belief.copy() if self.keep_beliefs else None,
             report=report,
+            verdict=Verdict.of(reasons),
+            sigma=sigma,
+            credible=dict(zip(levels, areas, strict=True)),
+            evidence=evidence(obs),
         )
         self.events.append(res)
         return res
@@ -481,7 +547,9 @@ class Localizer:
                         ll = e.log_likelihood
                         e.log_likelihood = resample_nearest(ll, was, grid, fill=float(ll.min()))
                 e.grid = grid
-        return LocalizeResult(list(self.events), grid, self.cfg, self.filter.belief.copy())
+        return LocalizeResult(
+            list(self.events), grid, self.cfg, self.filter.belief.copy(), list(self.findings)
+        )
 
 
 def localize(
@@ -492,6 +560,8 @@ def localize(
     progress=None,
     timer=None,
     observed=None,
+    on_event=None,
+    checks: bool = True,
 ) -> LocalizeResult:
     """Localize the target through a session: :meth:`Localizer.step` over its frames and events.
 
@@ -513,6 +583,13 @@ def localize(
         What :func:`nlosloc.observe.observe_session` made of this session under
         ``cfg.observe``, to reuse: methods compared on one session share their
         front end and perception.
+    on_event : callable, optional
+        ``on_event(result, belief, grid)`` after each sound event, with its
+        :class:`EventResult` and the posterior ``(ny, nx)`` on its grid (the
+        bench scores the credible regions with it without keeping them all).
+    checks : bool
+        Run the session checks (:func:`nlosloc.checks.check_session`) and pass
+        their findings to every event's verdict.
 
     Returns
     -------
@@ -521,10 +598,18 @@ def localize(
     cfg = cfg or LocalizeConfig()
     if observed is None:
         observed = observe_session(session, cfg.observe, timer=timer)
-    loc = Localizer(session, cfg, calibration, keep_beliefs=keep_beliefs, timer=timer)
+    findings = []
+    if checks:
+        with stage(timer, "checks"):
+            findings = check_session(session, [o.analysis for o in observed])
+    loc = Localizer(
+        session, cfg, calibration, keep_beliefs=keep_beliefs, timer=timer, findings=findings
+    )
     items = sensor_items(session, observed, camera=cfg.method != "direct-only")
     for done, item in enumerate(items, start=1):
-        loc.step(item)
+        r = loc.step(item)
+        if on_event is not None and isinstance(item, EventObservation):
+            on_event(r, loc.filter.belief, loc.grid)
         if progress:
             progress(done, len(items))
     return loc.result()

@@ -22,6 +22,8 @@ def event_stages() -> tuple[str, ...]:
         "perception",
         "auditory likelihood",
         "filter",
+        "verdict",
+        "checks",
     )
 
 
@@ -172,6 +174,7 @@ def summarize(
                 "by_viewpoints": _binned(
                     [e for e in rows if e.get("viewpoints")], "viewpoints", view_bins
                 ),
+                "confidence": confidence(rows),
             }
         ref = [e for r in rs for e in r["events"] if e["method"] == methods[0]]
         judged = [e for e in ref if e["truth_los"] is not None]
@@ -188,6 +191,86 @@ def summarize(
             "arrivals": summarize_paths([a for r in rs for a in r.get("arrivals", [])]),
         }
     return out
+
+
+def confidence(rows: list[dict], levels=(0.5, 0.9)) -> dict:
+    """How far the events' reported uncertainty can be trusted (issue 14).
+
+    Parameters
+    ----------
+    rows : list of dict
+        Event rows of :func:`nlosloc.bench.suites.run_case` (``level``: the
+        truth's HPD level in the posterior; ``sigma_m``; ``status``; ``error_m``).
+    levels : sequence of float
+        Credible levels whose coverage is reported.
+
+    Returns
+    -------
+    dict
+        ``coverage``: per level, the share of events whose truth lies in the
+        region (``level <= a``); ``status``: the share of each status;
+        ``ok_beyond_3sigma``: the share of all events that are ``ok`` with an
+        error above 3 sigma; ``ok_error``: error statistics of the ``ok`` events;
+        ``levels``: the truth levels, sorted (the calibration curve).
+    """
+    lv = np.array([e.get("level", np.nan) for e in rows], dtype=float)
+    lv = lv[np.isfinite(lv)]
+    ok = [e for e in rows if e.get("status") == "ok" and np.isfinite(e["error_m"])]
+    n = len(rows)
+    return {
+        "n": int(len(lv)),
+        "coverage": {
+            f"{a:g}": float(np.mean(lv <= a)) if len(lv) else float("nan") for a in levels
+        },
+        "status": {
+            st: (sum(e.get("status") == st for e in rows) / n if n else float("nan"))
+            for st in ("ok", "uncertain", "abstain")
+        },
+        "ok_beyond_3sigma": (
+            sum(e["error_m"] > 3 * e["sigma_m"] for e in ok) / n if n else float("nan")
+        ),
+        "ok_error": _stats([e["error_m"] for e in ok]),
+        "levels": np.sort(lv).tolist(),
+    }
+
+
+def confidence_rows(summary: dict, method: str = "physics") -> list[tuple]:
+    """One row per suite: coverage of the 50 % and 90 % regions, statuses, ok beyond 3 sigma."""
+    rows = []
+    for name, s in summary["suites"].items():
+        v = s["methods"].get(method)
+        if v is None or "confidence" not in v:
+            continue
+        c = v["confidence"]
+        rows.append(
+            (
+                name,
+                str(c["n"]),
+                _fmt(100 * c["coverage"].get("0.5", float("nan")), 0),
+                _fmt(100 * c["coverage"].get("0.9", float("nan")), 0),
+                _fmt(100 * c["status"]["ok"], 0),
+                _fmt(100 * c["status"]["uncertain"], 0),
+                _fmt(100 * c["status"]["abstain"], 0),
+                _fmt(100 * c["ok_beyond_3sigma"], 1),
+                _fmt(c["ok_error"]["median_m"]),
+                _fmt(c["ok_error"]["p90_m"]),
+            )
+        )
+    return rows
+
+
+CONFIDENCE_COLUMNS = (
+    "suite",
+    "events",
+    "truth in 50 % region (%)",
+    "truth in 90 % region (%)",
+    "ok (%)",
+    "uncertain (%)",
+    "abstain (%)",
+    "ok and error > 3 sigma (% of events)",
+    "ok: median (m)",
+    "ok: p90 (m)",
+)
 
 
 def _method_order(m: str) -> int:
@@ -542,4 +625,36 @@ def plot_suites(results: list[dict], summary: dict, out_dir) -> list:
     ax.set_ylabel("ms per sound event")
     ax.legend(fontsize=8)
     written.append(_save(fig, out_dir / "time_per_stage.png"))
+    written.append(plot_calibration(summary, out_dir / "calibration.png"))
     return written
+
+
+def plot_calibration(summary: dict, path, method: str = "physics"):
+    """The calibration curve per suite: the share of events whose truth lies in the a region.
+
+    A calibrated belief follows the diagonal; below it, overconfident. The grey
+    band is the issue's tolerance (10 points).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5.2, 4.6))
+    a = np.linspace(0, 1, 101)
+    ax.fill_between(a, a - 0.1, a + 0.1, color="0.85", label="+-10 points")
+    ax.plot(a, a, color="k", lw=1)
+    for name, s in summary["suites"].items():
+        c = s["methods"].get(method, {}).get("confidence")
+        if not c or not c["levels"]:
+            continue
+        lv = np.asarray(c["levels"])
+        ax.plot(a, [np.mean(lv <= x) for x in a], lw=1.4, label=f"{name} ({len(lv)})")
+    ax.set_xlim(0, 1)
+    ax.set_ylim(0, 1)
+    ax.set_xlabel("credible level a (HPD region of the belief)")
+    ax.set_ylabel("share of events with the truth inside")
+    ax.set_title(f"calibration ({method})")
+    ax.legend(fontsize=7, loc="lower right")
+    ax.grid(alpha=0.3)
+    return _save(fig, path)

@@ -25,11 +25,13 @@ import numpy as np
 from nlosloc.bench.report import (
     ACCURACY_COLUMNS,
     ARRIVAL_COLUMNS,
+    CONFIDENCE_COLUMNS,
     DOA_COLUMNS,
     TIMING_COLUMNS,
     accuracy_rows,
     arrival_rows,
     case_rows,
+    confidence_rows,
     doa_rows,
     event_stages,
     split_stages,
@@ -228,6 +230,11 @@ def tables(part: str, res) -> list:
         ]
         return [
             *per_suite,
+            (
+                "confidence (physics): credible-region coverage, verdicts, ok beyond 3 sigma",
+                CONFIDENCE_COLUMNS,
+                confidence_rows(s),
+            ),
             ("median error (m, n) against the NLOS angle", ("suite", "method", *heads), angle),
             (
                 "median error (m, n) against the first arrival's SNR",

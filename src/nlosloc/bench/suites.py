@@ -36,6 +36,7 @@ import numpy as np
 from nlosloc.arrays import preset, preset_names
 from nlosloc.bench.catalog import resolve_scene
 from nlosloc.bench.recording import EventTruth, Recording, TruePath, turn_angle_deg
+from nlosloc.filter import credible_level
 from nlosloc.sim.channels import mems_channels
 from nlosloc.sim.geometry import point_in_polygon, points_in_polygon
 from nlosloc.sim.scene import Event, Scene, SourceConfig
@@ -43,7 +44,7 @@ from nlosloc.sim.simulate import simulate
 
 if TYPE_CHECKING:
     from nlosloc.audio.frontend import EventAnalysis
-    from nlosloc.localizer import EventResult
+from nlosloc.localizer import EventResult
 
 
 @dataclass(frozen=True)
@@ -397,6 +398,7 @@ def run_case(case: Case, methods=None, doa: bool = True) -> dict:
         t = time.perf_counter()
         # (the beliefs are kept where the room's outline is known: their mass outside it)
         outline = recording.meta.get("corners")
+        levels: list[float] = []
         try:
             res = localize(
                 session,
@@ -404,6 +406,7 @@ def run_case(case: Case, methods=None, doa: bool = True) -> dict:
                 timer=timer,
                 observed=observations,
                 keep_beliefs=outline is not None,
+                on_event=lambda e, b, g, out=levels: out.append(_truth_level(truths, e, b, g)),
             )
         except Exception as crash:  # a crash is a result to report (its clicks count as missed)
             timing[method] = {"error": f"{type(crash).__name__}: {crash}", "frames": frames}
@@ -418,7 +421,7 @@ def run_case(case: Case, methods=None, doa: bool = True) -> dict:
         if analyses is None:
             analyses = [_analysis(e) for e in res.events]
         views = _viewpoints([session.pose_at(e.t)[:2] for e in res.events])
-        for e, view in zip(res.events, views, strict=True):
+        for e, view, level in zip(res.events, views, levels, strict=True):
             k = _truth_of(truths, e.t)
             tr = truths[k] if k is not None else None
             an = _analysis(e)
@@ -435,6 +438,10 @@ def run_case(case: Case, methods=None, doa: bool = True) -> dict:
                     "outside": _outside(recording, e.x, e.y),
                     "mass_outside": _mass_outside(outline, e),
                     "viewpoints": view,
+                    "level": level,
+                    "sigma_m": float(e.sigma),
+                    "status": e.verdict.status if e.verdict is not None else None,
+                    "reasons": [r.code for r in e.verdict.reasons] if e.verdict else [],
                 }
             )
     return {
@@ -485,6 +492,18 @@ def _mass_outside(outline, event: EventResult) -> float | None:
     inside = points_in_polygon(X, Y, outline)
     total = float(event.posterior.sum())
     return float(event.posterior[~inside].sum() / total) if total > 0 else None
+
+
+def _truth_level(truths: list[EventTruth], event: EventResult, belief, grid) -> float:
+    """The HPD level of the truth in the event's posterior (NaN: no truth), 0..1.
+
+    Over many events a calibrated belief gives levels uniform on [0, 1]: the
+    truth lies in the ``a`` credible region a share ``a`` of the time.
+    """
+    k = _truth_of(truths, event.t)
+    if k is None:
+        return float("nan")
+    return credible_level(belief, grid, (truths[k].x, truths[k].y))
 
 
 def _analysis(event: EventResult) -> EventAnalysis:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import sys
+
 from nlosloc.errors import NlosError
 
 
@@ -54,6 +56,7 @@ def cmd_localize(args) -> int:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     res.write(args.out)
     print(f"wrote {args.out} ({len(res.events)} events, method {cfg.method})")
+    warned = _warn(res)
     if args.belief is not None:
         posteriors: list[np.ndarray] = []
         for e in res.events:
@@ -73,7 +76,30 @@ def cmd_localize(args) -> int:
 
         paths = save_localization_figures(res, args.plot, truth=session.truth, fmt=args.format)
         print(f"wrote {len(paths)} figures to {args.plot}/")
+    sure = [f for f in res.findings if f.sure]
+    if sure:
+        print(f"nlosloc: error: {sure[0].message}", file=sys.stderr)
+        return 2
+    if args.strict and warned:
+        print(f"nlosloc: error: --strict: {warned} warnings (see above)", file=sys.stderr)
+        return 2
     return 0
+
+
+def _warn(res) -> int:
+    """One stderr line per session finding and per event that is not ``ok``; their count."""
+    n = 0
+    for f in res.findings:
+        print(f"nlosloc: warning: {f.code}: {f.message}", file=sys.stderr)
+        n += 1
+    for k, e in enumerate(res.events):
+        if e.verdict is not None and e.verdict.status != "ok":
+            print(
+                f"nlosloc: warning: event {k} (t = {e.t:.3f} s): {e.verdict.line()}",
+                file=sys.stderr,
+            )
+            n += 1
+    return n
 
 
 def cmd_evaluate(args) -> int:

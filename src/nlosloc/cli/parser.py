@@ -100,6 +100,12 @@ def build_parser() -> argparse.ArgumentParser:
     lo.add_argument(
         "--resolution", type=float, default=None, help=f"grid cell, m (default: {_D.resolution})"
     )
+    lo.add_argument(
+        "--strict",
+        action="store_true",
+        help="exit 2 on any warning (an event not ok, a session check's finding); the result "
+        "is written first",
+    )
     lo.add_argument("--belief", type=Path, default=None, help="save the belief grids (.npz)")
     lo.add_argument("--plot", type=Path, default=None, help="folder for the figures")
     lo.add_argument("--format", choices=FIGURE_FORMATS, default="png", help="figure file format")

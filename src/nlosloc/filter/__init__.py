@@ -14,10 +14,13 @@ that holds the belief and calls them (issue 4, "Grid RBE"):
 * :func:`update` / :func:`update_log` - Bayes' rule (eq. 2), an observation
   that would annihilate the belief reported in the :class:`UpdateReport` and
   down-weighted;
-* :func:`map_estimate`, :func:`mean_cov`, :func:`modes`, :func:`entropy`.
+* :func:`map_estimate`, :func:`mean_cov`, :func:`modes`, :func:`entropy`;
+* :func:`credible_region`, :func:`credible_areas`, :func:`credible_level` (HPD
+  regions and a point's level in them), :func:`sigma_radius`.
 """
 
 from nlosloc.filter._validate import BeliefError, FilterError, GridError, LikelihoodError
+from nlosloc.filter.credible import credible_areas, credible_level, credible_region, sigma_radius
 from nlosloc.filter.estimates import Mode, entropy, map_estimate, mean_cov, modes
 from nlosloc.filter.grid import Grid, regrid, resample_nearest
 from nlosloc.filter.gridfilter import Estimate, FilterConfig, GridFilter, Step
@@ -49,6 +52,9 @@ __all__ = [
     "Step",
     "UpdateReport",
     "box_cascade",
+    "credible_areas",
+    "credible_level",
+    "credible_region",
     "diffuse",
     "entropy",
     "extended_box",
@@ -60,6 +66,7 @@ __all__ = [
     "predict",
     "regrid",
     "resample_nearest",
+    "sigma_radius",
     "uniform",
     "update",
     "update_log",

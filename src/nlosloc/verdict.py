@@ -1,0 +1,254 @@
+"""Per event, a verdict on the estimate: ``ok``, ``uncertain`` or ``abstain``, and why.
+
+A confident wrong answer is worse than "I can't tell" (issue 14). Each test
+below looks at what the event's estimate stands on - the arrivals, the map the
+robot had perceived, the belief after the update, the session's checks - and
+names what is missing or contradicted. Any reason makes the event
+``uncertain``; a reason that leaves the estimate standing on nothing the sensors
+measured (no scan, no arrival, the corner beyond the camera's range, a belief
+spread over metres, an input the checks are sure is wrong) makes it
+``abstain``: the point is still reported, but is not to be acted on.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from nlosloc.configfile import ConfigError
+
+STATUSES = ("ok", "uncertain", "abstain")
+
+
+@dataclass(frozen=True)
+class VerdictConfig:
+    """Thresholds of the verdict.
+
+    Attributes
+    ----------
+    min_mode_mass : float
+        The heaviest mode holding less of the belief than this: several modes.
+    uncertain_sigma, abstain_sigma : float
+        1-sigma radius (:func:`nlosloc.filter.sigma_radius`) above which the
+        event is uncertain, abstains, m.
+    flat_likelihood : float
+        The auditory log-likelihood's spread (its maximum minus its median over
+        the grid) below which it tells nothing of where the target is, nats.
+    """
+
+    min_mode_mass: float = 0.7
+    uncertain_sigma: float = 1.0
+    abstain_sigma: float = 3.0
+    flat_likelihood: float = 1.0
+
+    def __post_init__(self):
+        if not 0 < self.min_mode_mass <= 1:
+            raise ConfigError(f"min_mode_mass: expected (0, 1], got {self.min_mode_mass!r}")
+        if not 0 < self.uncertain_sigma <= self.abstain_sigma < np.inf:
+            raise ConfigError("uncertain_sigma and abstain_sigma: expected 0 < u <= a, finite")
+        if not 0 <= self.flat_likelihood < np.inf:
+            raise ConfigError(f"flat_likelihood: expected >= 0, got {self.flat_likelihood!r}")
+
+
+@dataclass(frozen=True)
+class Reason:
+    """One reason of a verdict: a stable ``code``, a line for a person, and its weight."""
+
+    code: str
+    text: str
+    abstain: bool = False
+
+    def to_json(self) -> dict:
+        """``{"code", "text"}``."""
+        return {"code": self.code, "text": self.text}
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """``status`` (one of :data:`STATUSES`) and the ``reasons`` behind it."""
+
+    status: str
+    reasons: tuple[Reason, ...] = ()
+
+    @classmethod
+    def of(cls, reasons) -> Verdict:
+        """``abstain`` if a reason says so, else ``uncertain`` if there is one, else ``ok``."""
+        reasons = tuple(reasons)
+        status = "abstain" if any(r.abstain for r in reasons) else "uncertain" if reasons else "ok"
+        return cls(status, reasons)
+
+    def line(self) -> str:
+        """The verdict in one line: ``uncertain: multimodal (...); no-edge (...)``."""
+        if not self.reasons:
+            return self.status
+        return f"{self.status}: " + "; ".join(f"{r.code} ({r.text})" for r in self.reasons)
+
+
+def ray_hit(origin, bearing: float, walls) -> float:
+    """Distance along the ray ``origin + t (cos b, sin b)`` to the first wall, m (inf: none).
+
+    Either face counts (a wall blocks the camera's view from both sides).
+    """
+    o = np.asarray(origin, dtype=float)
+    d = np.array([np.cos(bearing), np.sin(bearing)])
+    best = np.inf
+    for w in walls:
+        # o + t d = p0 + u e: solve the 2 x 2 system for (t, u)
+        e = np.asarray(w.p1, float) - np.asarray(w.p0, float)
+        den = d[0] * -e[1] - d[1] * -e[0]
+        if abs(den) < 1e-12:
+            continue
+        r = np.asarray(w.p0, float) - o
+        t = (r[0] * -e[1] - r[1] * -e[0]) / den
+        u = (d[0] * r[1] - d[1] * r[0]) / den
+        if t > 0 and 0 <= u <= 1:
+            best = min(best, float(t))
+    return best
+
+
+def event_reasons(
+    obs,
+    estimate,
+    sigma: float,
+    loglik,
+    *,
+    max_range: float,
+    findings=(),
+    downweighted: str | None = None,
+    cfg: VerdictConfig | None = None,
+) -> list[Reason]:
+    """Every reason to doubt one event's estimate.
+
+    Parameters
+    ----------
+    obs : EventObservation
+    estimate : nlosloc.filter.Estimate
+        The belief's estimates after the event.
+    sigma : float
+        Its 1-sigma radius, m.
+    loglik : (ny, nx) array or None
+        The event's auditory log-likelihood (None: the model gave none).
+    max_range : float
+        The depth camera's range, m.
+    findings : sequence of nlosloc.checks.Finding
+        The session checks' findings (those covering the event's time count).
+    downweighted : str, optional
+        Why the filter down-weighted the event's likelihood, if it did.
+    cfg : VerdictConfig, optional
+    """
+    cfg = cfg or VerdictConfig()
+    out = []
+    an = obs.analysis
+    first = an.first
+    depth = len(obs.scan_points) > 0 or bool(obs.walls)
+    if first is None:
+        out.append(Reason("no-arrival", "the front end found no first arrival", True))
+    if not depth:
+        out.append(
+            Reason(
+                "no-scan",
+                "no depth scan before the event: no wall or edge to explain the arrivals",
+                not obs.seen,
+            )
+        )
+    tied = obs.diffraction is not None and obs.diffraction.matched
+    if first is not None and depth and not obs.seen and not tied:
+        hit = ray_hit(obs.origin, first.azimuth_map, obs.walls)
+        if hit > max_range:
+            out.append(
+                Reason(
+                    "edge-beyond-range",
+                    f"the first arrival ({np.rad2deg(first.azimuth_map):.0f} deg) points at no "
+                    f"edge and no wall within the camera's {max_range:g} m",
+                    True,
+                )
+            )
+        elif not obs.edges:
+            out.append(Reason("no-edge", "no occluding edge perceived"))
+    if obs.seen and an.published_nlos_test():
+        out.append(
+            Reason(
+                "los-nlos-disagree",
+                "the camera sees the target in the first arrival's direction, yet a later "
+                "arrival is stronger",
+            )
+        )
+    if obs.kind == "nlos" and len(an.arrivals) < 2:
+        out.append(Reason("few-arrivals", "an NLOS event with a single arrival: no loss measured"))
+    if loglik is not None and first is not None:
+        spread = float(np.max(loglik) - np.median(loglik))
+        if spread < cfg.flat_likelihood:
+            out.append(
+                Reason(
+                    "unexplained-first",
+                    f"no hypothesis explains the arrivals (likelihood spread {spread:.2f} nats)",
+                )
+            )
+    if downweighted:
+        out.append(Reason("downweighted", f"the filter down-weighted the event: {downweighted}"))
+    modes = estimate.modes
+    if modes and modes[0].mass < cfg.min_mode_mass:
+        out.append(
+            Reason(
+                "multimodal",
+                f"{len(modes)} modes, the heaviest holds {modes[0].mass:.2f} of the belief",
+            )
+        )
+    if sigma > cfg.uncertain_sigma:
+        out.append(Reason("broad", f"1-sigma radius {sigma:.2f} m", sigma > cfg.abstain_sigma))
+    for f in findings:
+        if f.covers(obs.t):
+            out.append(Reason(f.code, f.message, f.sure))
+    return out
+
+
+def _deg(a: float) -> float:
+    return float(np.rad2deg(a))
+
+
+def evidence(obs) -> dict:
+    """What an event's estimate stands on, for ``result.json``.
+
+    ``first_arrival`` (onset s, map-frame azimuth deg, SNR dB, ``path``:
+    ``direct`` / ``diffraction`` / ``unknown``), ``diffraction_point`` (m, map
+    frame, or None), ``reflections`` (per later arrival: onset, azimuth, the
+    point on the wall it mirrors off and the wall's ends, or None), the NLOS
+    tests' verdicts and the measured loss (dB).
+    """
+    an = obs.analysis
+    first = an.first
+    tied = obs.diffraction is not None and obs.diffraction.matched
+    path = "direct" if obs.kind == "los" else "diffraction" if tied else "unknown"
+    out: dict = {
+        "first_arrival": None
+        if first is None
+        else {
+            "onset": float(first.onset),
+            "azimuth_deg": _deg(first.azimuth_map),
+            "snr_db": float(first.snr_db),
+            "path": path,
+        },
+        "diffraction_point": obs.diffraction.point.tolist() if tied else None,
+        "reflections": [],
+        "tests": {
+            "level": an.published_nlos_test(),
+            "edge": bool(tied),
+            "camera": bool(obs.seen),
+        },
+        "loss_db": None if obs.loss_db is None else float(obs.loss_db),
+    }
+    for a, r in zip(an.arrivals[1:], obs.reflections, strict=False):
+        wall = None
+        if r.matched and r.index is not None:
+            w = obs.walls[r.index]
+            wall = [np.asarray(w.p0, float).tolist(), np.asarray(w.p1, float).tolist()]
+        out["reflections"].append(
+            {
+                "onset": float(a.onset),
+                "azimuth_deg": _deg(a.azimuth_map),
+                "point": r.point.tolist() if r.matched else None,
+                "wall": wall,
+            }
+        )
+    return out
