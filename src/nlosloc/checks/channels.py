@@ -75,16 +75,18 @@ def check_channel_order(
     *,
     window: tuple[float, float] = (-0.5e-3, 1e-3),
     gain: float = 3.0,
-    misfit: float = 1.0,
+    min_snr: float = 15.0,
 ) -> list[Finding]:
-    """Finding ``channel-order`` when the first arrivals' TDOAs fit no plane wave in channel order.
+    """Finding ``channel-order`` when swapping two channels makes the first arrivals' TDOAs fit.
 
     Per event with a first arrival, the GCC-PHAT TDOAs of ``window`` s about its
     onset are fitted with a plane wave in the given order and with every pair
     of channels swapped. A swap whose median misfit over the events is
     ``gain`` times smaller names the channels (sure when it is so for 80 % of
-    at least three events); with no such swap, a median misfit above
-    ``misfit`` samples says the order or the geometry is wrong.
+    at least three events). Only first arrivals ``min_snr`` dB over the noise
+    count. A misfit alone is no evidence: a weak diffracted first arrival with
+    a reflection close behind fits no plane wave either (as in the bench's
+    corridors at 10 dB); a swap that restores the fit is.
     """
     pos = np.asarray(session.array, dtype=float)
     m = len(pos)
@@ -96,7 +98,7 @@ def check_channel_order(
     rows = []
     for an in analyses:
         first = getattr(an, "first", None)
-        if first is None:
+        if first is None or not first.snr_db >= min_snr:
             continue
         i0 = int(round((first.onset + window[0] - session.start_time) * fs))
         i1 = int(round((first.onset + window[1] - session.start_time) * fs))
@@ -127,15 +129,6 @@ def check_channel_order(
                 f"{med[0] / med[best]:.0f} times better with channels {a} and {b} swapped "
                 f"(misfit {med[0]:.2f} against {med[best]:.2f} samples, {len(r)} events)",
                 bool(len(r) >= 3 and helped >= 0.8),
-            )
-        ]
-    if med[0] > misfit:
-        return [
-            Finding(
-                "channel-order",
-                f"{name}/audio: the first arrivals' TDOAs fit no plane wave over the array "
-                f"(median misfit {med[0]:.2f} samples, {len(r)} events): channel order or "
-                "array positions wrong?",
             )
         ]
     return []

@@ -113,14 +113,15 @@ def check_scans_against_poses(
     A pair disagrees when the poses' relative transform leaves the scans
     apart by more than ``tolerance`` m (the mean of the nearest 90 % of the
     point distances: what one frame sees and the other does not is left out)
-    while scan matching brings them within half that and finds a transform
-    off the poses' by ``min_motion`` m or ``min_turn`` rad.
+    while scan matching brings them within ``tolerance`` and half that, and
+    finds a transform off the poses' by ``min_motion`` m or ``min_turn`` rad.
     Pairs where neither the poses nor the scans show motion tell nothing.
 
     Returns
     -------
     list of Finding
-        ``yaw-convention`` when the disagreeing pairs fit with the yaw negated,
+        ``yaw-convention`` when 80 % of the disagreeing pairs fit (within
+        ``tolerance`` and half the poses' misfit) with the yaw negated,
         else ``poses-contradict-scans``, when at least ``share`` of the
         informative pairs (and two) disagree; sure when 80 % of at least five do.
     """
@@ -155,14 +156,15 @@ def check_scans_against_poses(
         if not moving:
             continue
         informative += 1
+        # (a match only counts where scan matching found one: not across a sharp turn)
         if (
             r_odo > tolerance
-            and r_icp < 0.5 * r_odo
+            and r_icp <= min(tolerance, 0.5 * r_odo)
             and (off[0] >= min_motion or off[1] >= min_turn)
         ):
             bad.append((a.t, b.t))
             gaps.append(off)
-            flipped += residual(flip, src, tree) <= max(0.5 * tolerance, 1.5 * r_icp)
+            flipped += residual(flip, src, tree) < min(tolerance, 0.5 * r_odo)
     if len(bad) < 2 or len(bad) < share * informative:
         return []
     d = np.median([g[0] for g in gaps])
