@@ -293,3 +293,47 @@ def test_result_json_carries_the_verdict_and_strict_exits_2(tmp_path, capsys):
     assert len([ln for ln in err if ln.startswith("nlosloc: warning: event")]) == len(not_ok)
     if not_ok:
         assert main(["localize", str(tmp_path / "s"), "--out", str(out), "--strict"]) == 2
+
+
+# --- the likelihood's outlier component and the repeat discount ---------------------------
+
+
+def test_the_outlier_component_holds_its_share_of_the_integral():
+    from nlosloc.localizer import robust_log_likelihood
+
+    x = np.linspace(-5, 5, 201)
+    ll = np.tile(-0.5 * (x / 0.2) ** 2, (50, 1)) + 3.0
+    for w in (0.05, 0.2):
+        L = np.exp(robust_log_likelihood(ll, w))
+        # (1 - w) L / mean(L) + w: its mean is 1, the floor w of it
+        assert L.mean() == pytest.approx(1.0, rel=1e-9)
+        assert L.min() == pytest.approx(w, rel=1e-6)
+    assert robust_log_likelihood(ll, 0.0, 0.5) == pytest.approx(0.5 * (ll - ll.max()))
+
+
+class _GaussianInX:
+    """An auditory model of one's own: every event says x ~ N(2, 0.3^2)."""
+
+    name = "gaussian"
+
+    def log_likelihood(self, obs, grid, state, belief):
+        X = np.broadcast_to(grid.xs[None, :], grid.shape)
+        return -0.5 * ((X - 2.0) / 0.3) ** 2, state
+
+
+@pytest.mark.parametrize("discount", [0.0, 1.0])
+def test_repeated_events_from_one_place_are_discounted(discount):
+    from nlosloc.localizer import LocalizeConfig, Localizer
+
+    s = simulated_copy("chamber").session  # a static robot: every click from one place
+    obs = observe_session(s)
+    cfg = LocalizeConfig(speed=0.0, repeat_discount=discount, outlier=0.0)
+    loc = Localizer(s, cfg, model=_GaussianInX())
+    for o in obs:
+        loc.step(o)
+    b = loc.filter.belief
+    px = b.sum(axis=0) / b.sum()
+    var = px @ (loc.grid.xs - px @ loc.grid.xs) ** 2
+    # N events weigh sum_k k^-discount: the variance is 0.3^2 over that
+    total = sum(k**-discount for k in range(1, len(obs) + 1))
+    assert var == pytest.approx(0.09 / total, rel=0.03)

@@ -78,6 +78,26 @@ class LocalizeConfig:
         Probability of detection when the session does not give it.
     observe : ObserveConfig
     physics : PhysicsConfig
+    outlier : float
+        Weight of the robust outlier component of each event's auditory
+        likelihood, in [0, 1): ``L' = (1 - w) L / mean(L) + w`` (the mean over
+        the grid), the chance that the event's model is wrong (an arrival
+        mistaken, a wall not perceived) and the event says nothing of where the
+        target is.
+    repeat_discount : float
+        Weigh the k-th event heard from the same place (within
+        ``viewpoint_spacing``) by ``k^-repeat_discount`` in the log domain
+        (0: every event in full): clicks heard from one viewpoint share the
+        model's errors (the same geometry, the same walls unseen), so repeating
+        them does not multiply the evidence as independent events would.
+    viewpoint_spacing : float
+        Events heard this close together (array centres, m) share a viewpoint.
+    temper : float
+        Every event's auditory log-likelihood is weighed by this, in (0, 1]
+        (a tempered, or power, likelihood: the model is not the physics, and
+        its errors repeat from event to event, so each event counts for less
+        than an independent measurement would; Grünwald & van Ommen, Bayesian
+        Analysis 12(4), 2017).
     verdict : VerdictConfig
         When an event's estimate is ``ok``, ``uncertain`` or ``abstain``.
     credible_levels : tuple of float
@@ -97,6 +117,10 @@ class LocalizeConfig:
     p_detect: float = 0.9
     observe: ObserveConfig = field(default_factory=ObserveConfig)
     physics: PhysicsConfig = field(default_factory=PhysicsConfig)
+    outlier: float = 0.1
+    repeat_discount: float = 1.0
+    viewpoint_spacing: float = 0.25
+    temper: float = 1.0
     verdict: VerdictConfig = field(default_factory=VerdictConfig)
     credible_levels: tuple[float, ...] = (0.5, 0.9)
 
@@ -114,6 +138,14 @@ class LocalizeConfig:
             raise NlosError("ray_range_scale and detection_sigma must be > 0")
         if not 0 < self.p_detect <= 1:
             raise NlosError(f"p_detect: expected a probability in (0, 1], got {self.p_detect}")
+        if not 0 <= self.outlier < 1:
+            raise NlosError(f"outlier: expected a weight in [0, 1), got {self.outlier!r}")
+        if not 0 <= self.repeat_discount < np.inf:
+            raise NlosError(f"repeat_discount: expected >= 0, got {self.repeat_discount!r}")
+        if not 0 < self.temper <= 1:
+            raise NlosError(f"temper: expected a weight in (0, 1], got {self.temper!r}")
+        if not self.viewpoint_spacing > 0:
+            raise NlosError(f"viewpoint_spacing: expected > 0 m, got {self.viewpoint_spacing!r}")
         if not all(0 < float(a) < 1 for a in self.credible_levels):
             raise NlosError(
                 f"credible_levels: expected levels in (0, 1), got {self.credible_levels}"
@@ -229,6 +261,35 @@ class LocalizeResult:
         """Write ``nlosloc-result/1`` JSON."""
         with open(path, "w") as fh:
             json.dump(self.to_json(), fh, indent=2)
+
+
+def robust_log_likelihood(loglik: np.ndarray, outlier: float, weight: float = 1.0) -> np.ndarray:
+    """A log-likelihood mixed with a uniform outlier component, then tempered.
+
+    ``weight * log((1 - w) L / mean(L) + w)`` with ``L = exp(loglik - max)`` and
+    ``w = outlier``: the mixture of the model's likelihood and one that does not
+    depend on the position, the latter holding a share ``w`` of the integral
+    over the grid whatever the model's scale (the mean of the mixture is 1).
+    ``weight`` in (0, 1] tempers it (an event that repeats another's errors).
+
+    Parameters
+    ----------
+    loglik : (ny, nx) array
+        Nats, finite.
+    outlier : float
+        ``w`` in [0, 1).
+    weight : float
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(ny, nx)`` nats, up to a constant.
+    """
+    out = loglik - np.max(loglik)
+    if outlier > 0:
+        log_mean = float(np.log(np.mean(np.exp(out))))
+        out = np.logaddexp(np.log1p(-outlier) + out - log_mean, np.log(outlier))
+    return out * weight if weight != 1.0 else out
 
 
 def seen_points(session) -> list[tuple[float, np.ndarray]]:
@@ -389,6 +450,7 @@ class Localizer:
         self.p_detect = session.p_detect if session.p_detect is not None else cfg.p_detect
         self.events: list[EventResult] = []
         self.findings = list(findings)
+        self._viewpoints: list[np.ndarray] = []
         self._growing = _GrowingGrid(session, cfg)
         self._known = np.zeros((0, 2))
         self._started = False
@@ -484,6 +546,9 @@ class Localizer:
                 loglik, self.model_state = self.model.log_likelihood(
                     obs, self.grid, self.model_state, f.belief
                 )
+            raw = loglik
+            if loglik is not None:
+                loglik = self._robust(loglik, obs.origin)
         # eq. 2: posterior = likelihood x prior, normalised; then the estimate
         with stage(self.timer, "filter"):
             report = f.update_log(loglik) if loglik is not None else None
@@ -497,7 +562,7 @@ class Localizer:
                 obs,
                 est,
                 sigma,
-                loglik,
+                raw,
                 max_range=self.session.max_range,
                 findings=self.findings,
                 downweighted=str(report.reason)
@@ -527,6 +592,19 @@ class Localizer:
         )
         self.events.append(res)
         return res
+
+    def _robust(self, loglik: np.ndarray, origin) -> np.ndarray:
+        """The event's log-likelihood with the outlier component, discounted for its viewpoint.
+
+        The k-th event within ``cfg.viewpoint_spacing`` of ``origin`` (this one
+        counted) weighs ``cfg.temper * k^-cfg.repeat_discount``.
+        """
+        cfg = self.cfg
+        o = np.asarray(origin, dtype=float)
+        k = 1 + sum(np.hypot(*(o - v)) < cfg.viewpoint_spacing for v in self._viewpoints)
+        self._viewpoints.append(o)
+        w = cfg.temper * float(k) ** -cfg.repeat_discount
+        return robust_log_likelihood(loglik, cfg.outlier, w)
 
     def result(self) -> LocalizeResult:
         """Every sound event's estimate so far, and the belief now.
