@@ -197,12 +197,20 @@ def test_cli_config_evaluate_and_bad_input(chamber_sim, tmp_path, capsys):
     got = json.loads(ev.read_text())
     assert got["errors"] == pytest.approx(want)
     assert got["summary"]["median"] == pytest.approx(float(np.median(want)))
+    statuses = [e["status"] for e in json.loads(out.read_text())["events"]]
+    assert got["ok"] == [st == "ok" for st in statuses]
     assert "median" in capsys.readouterr().out
     bad = tmp_path / "bad.json"
     bad.write_text('{"format": "nlosloc-result/1", "events": [{"t": 1, "x": "a", "y": 0}]}')
     assert main(["evaluate", str(bad), str(s)]) == 2
     err = capsys.readouterr().err.strip()
     assert err == f"nlosloc: error: {bad}: events[0].x: expected a finite number, got 'a'"
+    bad.write_text(
+        '{"format": "nlosloc-result/1", "events": [{"t": 1, "x": 0, "y": 0, "status": "sure"}]}'
+    )
+    assert main(["evaluate", str(bad), str(s)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.endswith("events[0].status: expected ok, uncertain or abstain, got 'sure'")
     cfg.write_text("speed = -1.0\n")
     assert main(["localize", str(s), "--out", str(out), "--config", str(cfg)]) == 2
     assert "c.toml: [top]: resolution must be > 0 and speed >= 0" in capsys.readouterr().err

@@ -25,12 +25,17 @@ class ResultError(NlosError, ValueError):
 
 @dataclass(frozen=True)
 class ResultEvent:
-    """One event's point estimate as a result file gives it: time s, position m."""
+    """One event's point estimate as a result file gives it: time s, position m, verdict.
+
+    ``status`` is ``ok``, ``uncertain`` or ``abstain`` where the file says (None
+    for a result without verdicts, such as another program's).
+    """
 
     t: float
     kind: str
     x: float
     y: float
+    status: str | None = None
 
 
 def read_result(path) -> list[ResultEvent]:
@@ -64,7 +69,12 @@ def read_result(path) -> list[ResultEvent]:
             if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
                 raise ResultError(f"{p}: events[{k}].{key}: expected a finite number, got {v!r}")
             vals[key] = float(v)
-        out.append(ResultEvent(vals["t"], str(entry.get("kind", "")), vals["x"], vals["y"]))
+        status = entry.get("status")
+        if status is not None and status not in ("ok", "uncertain", "abstain"):
+            raise ResultError(
+                f"{p}: events[{k}].status: expected ok, uncertain or abstain, got {status!r}"
+            )
+        out.append(ResultEvent(vals["t"], str(entry.get("kind", "")), vals["x"], vals["y"], status))
     return out
 
 

@@ -120,11 +120,12 @@ def cmd_evaluate(args) -> int:
         raise NlosError(f"{args.session}/truth.csv: no truth to evaluate against")
     errors = errors_against_truth(estimates, session.truth, args.window)
     table = Table(title=f"{args.result} against {args.session}/truth.csv")
-    for col in ("event", "t (s)", "kind", "x (m)", "y (m)", "error (m)"):
+    for col in ("event", "t (s)", "kind", "status", "x (m)", "y (m)", "error (m)"):
         table.add_column(col, justify="right")
     for k, (e, err) in enumerate(zip(estimates, errors, strict=True)):
         shown = "no truth" if err != err else f"{err:.3f}"
-        table.add_row(str(k), f"{e.t:.4f}", e.kind, f"{e.x:.3f}", f"{e.y:.3f}", shown)
+        st = e.status or "-"
+        table.add_row(str(k), f"{e.t:.4f}", e.kind, st, f"{e.x:.3f}", f"{e.y:.3f}", shown)
     console = Console(width=max(Console().width, 90))
     console.print(table)
     s = summary(errors)
@@ -134,11 +135,17 @@ def cmd_evaluate(args) -> int:
             f"p90 {s['p90']:.3f} m, last {errors[-1]:.3f} m"
             + (f"; {s['unmatched']} without truth" if s["unmatched"] else "")
         )
+        ok = summary([err for e, err in zip(estimates, errors, strict=True) if e.status == "ok"])
+        if ok["n"]:
+            console.print(
+                f"{ok['n']} events ok: median {ok['median']:.3f} m, p90 {ok['p90']:.3f} m"
+            )
     else:
         console.print(f"no event has a truth row within {args.window:g} s before it")
     if args.json is not None:
         rows = [None if err != err else err for err in errors]
-        args.json.write_text(json.dumps({"errors": rows, "summary": s}, indent=2))
+        ok_rows = [e.status == "ok" for e in estimates]
+        args.json.write_text(json.dumps({"errors": rows, "ok": ok_rows, "summary": s}, indent=2))
         console.print(f"wrote {args.json}")
     return 0
 
