@@ -337,3 +337,33 @@ def test_repeated_events_from_one_place_are_discounted(discount):
     # N events weigh sum_k k^-discount: the variance is 0.3^2 over that
     total = sum(k**-discount for k in range(1, len(obs) + 1))
     assert var == pytest.approx(0.09 / total, rel=0.03)
+
+
+# --- the grid grows toward where the sound came from ---------------------------------------
+
+
+def test_open_sides_are_where_the_likelihood_is_high_at_the_border():
+    from nlosloc.localizer import open_sides
+
+    y, x = np.mgrid[0:40, 0:60]
+    centred = -0.5 * ((x - 30) ** 2 + (y - 20) ** 2) / 4.0**2
+    assert open_sides(centred, 3.0) == []
+    ridge = -0.5 * ((y - 20) / 2.0) ** 2 - 0.1 * (59 - x)  # a ray leaving through x1
+    assert open_sides(ridge, 3.0) == ["x1"]
+
+
+def test_the_grid_grows_to_hold_a_target_beyond_the_margin():
+    # the corridor's target 4.4 m up the other arm: beyond what the robot saw plus the 4 m
+    # margin at the first clicks (y <= 6.1 m)
+    from nlosloc.localizer import LocalizeConfig
+
+    d = tomllib.loads(builtin_scene_text("corridor"))
+    d["target"]["position"] = [7.4, 6.5]
+    s = simulate(scene_from_dict(d, "far.toml")).session
+    held = {}
+    for reach in (0.0, 3.0):
+        grids = []
+        localize(s, LocalizeConfig(reach=reach), on_event=lambda e, b, g, o=grids: o.append(g))
+        held[reach] = [bool(g.contains(np.array([[7.4, 6.5]]))[0]) for g in grids]
+    assert not held[0.0][0]
+    assert all(held[3.0])

@@ -98,6 +98,11 @@ class LocalizeConfig:
         its errors repeat from event to event, so each event counts for less
         than an independent measurement would; Grünwald & van Ommen, Bayesian
         Analysis 12(4), 2017).
+    reach : float
+        Where a click's auditory likelihood, on the grid's border, is within
+        this many nats of its peak, the grid grows by ``margin`` on that side
+        and the likelihood is computed again (once per click; 0: never): the
+        sound says the target may lie beyond what was seen plus the margin.
     verdict : VerdictConfig
         When an event's estimate is ``ok``, ``uncertain`` or ``abstain``.
     credible_levels : tuple of float
@@ -121,6 +126,7 @@ class LocalizeConfig:
     repeat_discount: float = 1.0
     viewpoint_spacing: float = 0.25
     temper: float = 1.0
+    reach: float = 3.0
     verdict: VerdictConfig = field(default_factory=VerdictConfig)
     credible_levels: tuple[float, ...] = (0.5, 0.9)
 
@@ -142,6 +148,8 @@ class LocalizeConfig:
             raise NlosError(f"outlier: expected a weight in [0, 1), got {self.outlier!r}")
         if not 0 <= self.repeat_discount < np.inf:
             raise NlosError(f"repeat_discount: expected >= 0, got {self.repeat_discount!r}")
+        if not 0 <= self.reach < np.inf:
+            raise NlosError(f"reach: expected >= 0 nats, got {self.reach!r}")
         if not 0 < self.temper <= 1:
             raise NlosError(f"temper: expected a weight in (0, 1], got {self.temper!r}")
         if not self.viewpoint_spacing > 0:
@@ -324,17 +332,21 @@ def session_grid(session, cfg: LocalizeConfig, seen=None) -> Grid:
 class _GrowingGrid:
     """The grid over what was seen up to a time plus the margin, within the session's grid.
 
-    On the session grid's lattice, so that growing moves whole cells.
+    On the session grid's lattice, so that growing moves whole cells. :meth:`reach`
+    grows it further, beyond the session's grid, toward where a sound came from.
     """
 
     def __init__(self, session, cfg: LocalizeConfig):
         self.seen = seen_points(session)
         self.full = session_grid(session, cfg, self.seen)
         self.margin = cfg.margin
+        self.max_extent = cfg.max_extent
         self.resolution = cfg.resolution
         self.k = 0
         self.lo = np.full(2, np.inf)
         self.hi = np.full(2, -np.inf)
+        self.reach_lo = np.full(2, np.inf)
+        self.reach_hi = np.full(2, -np.inf)
 
     def at(self, t: float) -> Grid:
         """The grid at time ``t`` (never smaller than at an earlier time)."""
@@ -345,11 +357,43 @@ class _GrowingGrid:
                 self.hi = np.maximum(self.hi, xy.max(axis=0))
             self.k += 1
         x0, x1, y0, y1 = self.full.extent
-        lo = np.maximum(self.lo - self.margin, [x0, y0])
-        hi = np.minimum(self.hi + self.margin, [x1, y1])
+        lo = np.minimum(np.maximum(self.lo - self.margin, [x0, y0]), self.reach_lo)
+        hi = np.maximum(np.minimum(self.hi + self.margin, [x1, y1]), self.reach_hi)
         return Grid.covering(
             (lo[0], hi[0], lo[1], hi[1]), self.resolution, 0.0, anchor=self.full.corner
         )
+
+    def reach(self, grid: Grid, sides) -> bool:
+        """Grow ``grid`` by the margin on ``sides`` (of ``x0, x1, y0, y1``); False if it cannot.
+
+        A side grows only while the grid stays within ``max_extent`` along its axis.
+        """
+        x0, x1, y0, y1 = grid.extent
+        lo, hi = np.array([x0, y0]), np.array([x1, y1])
+        grown = False
+        for side in sides:
+            axis, up = {"x0": (0, False), "x1": (0, True), "y0": (1, False), "y1": (1, True)}[side]
+            if hi[axis] - lo[axis] + self.margin > self.max_extent:
+                continue
+            if up:
+                hi[axis] += self.margin
+                self.reach_hi[axis] = max(self.reach_hi[axis], hi[axis])
+            else:
+                lo[axis] -= self.margin
+                self.reach_lo[axis] = min(self.reach_lo[axis], lo[axis])
+            grown = True
+        return grown
+
+
+def open_sides(loglik: np.ndarray, within: float) -> list[str]:
+    """The grid sides where a log-likelihood ``(ny, nx)`` comes within ``within`` nats of its peak.
+
+    ``x0`` / ``x1``: the first / last column, ``y0`` / ``y1``: the first / last row. A
+    likelihood still high where the grid ends says the target may lie beyond it.
+    """
+    top = float(np.max(loglik)) - within
+    edges = {"x0": loglik[:, 0], "x1": loglik[:, -1], "y0": loglik[0, :], "y1": loglik[-1, :]}
+    return [k for k, v in edges.items() if float(np.max(v)) >= top]
 
 
 def free_of(occupied: np.ndarray, grid: Grid) -> np.ndarray:
@@ -543,9 +587,22 @@ class Localizer:
         with stage(self.timer, "auditory likelihood"):
             loglik = None
             if self.model is not None:
+                before = self.model_state
                 loglik, self.model_state = self.model.log_likelihood(
-                    obs, self.grid, self.model_state, f.belief
+                    obs, self.grid, before, f.belief
                 )
+                # the sound points beyond the grid: grow it that way, and look again
+                if loglik is not None and self.cfg.reach > 0:
+                    sides = open_sides(loglik, self.cfg.reach)
+                    if sides and self._growing.reach(self.grid, sides):
+                        g = self._growing.at(obs.t)
+                        f.regrid(g, free=free_of(self._known, g), new_cells="typical")
+                        self.grid = g
+                        if prior is not None:
+                            prior = f.belief.copy()
+                        loglik, self.model_state = self.model.log_likelihood(
+                            obs, self.grid, before, f.belief
+                        )
             raw = loglik
             if loglik is not None:
                 loglik = self._robust(loglik, obs.origin)
@@ -557,13 +614,14 @@ class Localizer:
         with stage(self.timer, "verdict"):
             sigma = sigma_radius(est.point_cov)
             levels = tuple(self.cfg.credible_levels)
-            areas = credible_areas(f.belief, self.grid, levels)
+            areas = credible_areas(f.belief, self.grid, (*levels, 0.5))
             reasons = event_reasons(
                 obs,
                 est,
                 sigma,
                 raw,
                 max_range=self.session.max_range,
+                area50=areas[-1],
                 findings=self.findings,
                 downweighted=str(report.reason)
                 if report is not None and report.downweighted
@@ -587,7 +645,7 @@ class Localizer:
             report=report,
             verdict=Verdict.of(reasons),
             sigma=sigma,
-            credible=dict(zip(levels, areas, strict=True)),
+            credible=dict(zip(levels, areas[:-1], strict=True)),
             evidence=evidence(obs),
         )
         self.events.append(res)

@@ -29,9 +29,16 @@ class VerdictConfig:
     ----------
     min_mode_mass : float
         The heaviest mode holding less of the belief than this: several modes.
-    uncertain_sigma, abstain_sigma : float
+    uncertain_sigma : float
         1-sigma radius (:func:`nlosloc.filter.sigma_radius`) above which the
-        event is uncertain, abstains, m.
+        event is uncertain, m.
+    abstain_radius : float
+        The event abstains when the belief's 50 % HPD region is as large as a
+        disc of this radius, m (its area over pi, square-rooted): even the
+        denser half of the belief holds no place in particular. (Not the
+        1-sigma radius nor the 90 % region: the outlier component and the
+        unseen ground far away hold some 10 % of the belief, which makes those
+        large while the belief's core is tight.)
     flat_likelihood : float
         The auditory log-likelihood's spread (its maximum minus its median over
         the grid) below which it tells nothing of where the target is, nats.
@@ -39,14 +46,14 @@ class VerdictConfig:
 
     min_mode_mass: float = 0.7
     uncertain_sigma: float = 1.0
-    abstain_sigma: float = 3.0
+    abstain_radius: float = 2.0
     flat_likelihood: float = 1.0
 
     def __post_init__(self):
         if not 0 < self.min_mode_mass <= 1:
             raise ConfigError(f"min_mode_mass: expected (0, 1], got {self.min_mode_mass!r}")
-        if not 0 < self.uncertain_sigma <= self.abstain_sigma < np.inf:
-            raise ConfigError("uncertain_sigma and abstain_sigma: expected 0 < u <= a, finite")
+        if not 0 < self.uncertain_sigma < np.inf or not 0 < self.abstain_radius < np.inf:
+            raise ConfigError("uncertain_sigma and abstain_radius: expected finite, > 0 m")
         if not 0 <= self.flat_likelihood < np.inf:
             raise ConfigError(f"flat_likelihood: expected >= 0, got {self.flat_likelihood!r}")
 
@@ -114,6 +121,7 @@ def event_reasons(
     loglik,
     *,
     max_range: float,
+    area50: float = 0.0,
     findings=(),
     downweighted: str | None = None,
     cfg: VerdictConfig | None = None,
@@ -131,6 +139,8 @@ def event_reasons(
         The event's auditory log-likelihood (None: the model gave none).
     max_range : float
         The depth camera's range, m.
+    area50 : float
+        Area of the belief's 50 % HPD region, m^2.
     findings : sequence of nlosloc.checks.Finding
         The session checks' findings (those covering the event's time count).
     downweighted : str, optional
@@ -195,8 +205,15 @@ def event_reasons(
                 f"{len(modes)} modes, the heaviest holds {modes[0].mass:.2f} of the belief",
             )
         )
-    if sigma > cfg.uncertain_sigma:
-        out.append(Reason("broad", f"1-sigma radius {sigma:.2f} m", sigma > cfg.abstain_sigma))
+    r50 = float(np.sqrt(area50 / np.pi))
+    if sigma > cfg.uncertain_sigma or r50 > cfg.abstain_radius:
+        out.append(
+            Reason(
+                "broad",
+                f"1-sigma radius {sigma:.2f} m, 50 % region as large as a disc of {r50:.2f} m",
+                r50 > cfg.abstain_radius,
+            )
+        )
     for f in findings:
         if f.covers(obs.t):
             out.append(Reason(f.code, f.message, f.sure))

@@ -230,6 +230,10 @@ def confidence(rows: list[dict], levels=(0.5, 0.9)) -> dict:
             sum(e["error_m"] > 3 * e["sigma_m"] for e in ok) / n if n else float("nan")
         ),
         "ok_error": _stats([e["error_m"] for e in ok]),
+        "error_by_status": {
+            st: _stats([e["error_m"] for e in rows if e.get("status") == st])
+            for st in ("ok", "uncertain", "abstain")
+        },
         "levels": np.sort(lv).tolist(),
     }
 
@@ -254,6 +258,8 @@ def confidence_rows(summary: dict, method: str = "physics") -> list[tuple]:
                 _fmt(100 * c["ok_beyond_3sigma"], 1),
                 _fmt(c["ok_error"]["median_m"]),
                 _fmt(c["ok_error"]["p90_m"]),
+                _fmt(c["error_by_status"]["uncertain"]["median_m"]),
+                _fmt(c["error_by_status"]["abstain"]["median_m"]),
             )
         )
     return rows
@@ -270,6 +276,8 @@ CONFIDENCE_COLUMNS = (
     "ok and error > 3 sigma (% of events)",
     "ok: median (m)",
     "ok: p90 (m)",
+    "uncertain: median (m)",
+    "abstain: median (m)",
 )
 
 
