@@ -339,17 +339,7 @@ def test_repeated_events_from_one_place_are_discounted(discount):
     assert var == pytest.approx(0.09 / total, rel=0.03)
 
 
-# --- the grid grows toward where the sound came from ---------------------------------------
-
-
-def test_open_sides_are_where_the_likelihood_is_high_at_the_border():
-    from nlosloc.localizer import open_sides
-
-    y, x = np.mgrid[0:40, 0:60]
-    centred = -0.5 * ((x - 30) ** 2 + (y - 20) ** 2) / 4.0**2
-    assert open_sides(centred, 3.0) == []
-    ridge = -0.5 * ((y - 20) / 2.0) ** 2 - 0.1 * (59 - x)  # a ray leaving through x1
-    assert open_sides(ridge, 3.0) == ["x1"]
+# --- the grid grows about the edge the sound came round -----------------------------------
 
 
 def test_the_grid_grows_to_hold_a_target_beyond_the_margin():
@@ -361,9 +351,10 @@ def test_the_grid_grows_to_hold_a_target_beyond_the_margin():
     d["target"]["position"] = [7.4, 6.5]
     s = simulate(scene_from_dict(d, "far.toml")).session
     held = {}
-    for reach in (0.0, 3.0):
+    for reach in (0.0, 6.0):
         grids = []
-        localize(s, LocalizeConfig(reach=reach), on_event=lambda e, b, g, o=grids: o.append(g))
+        cfg = LocalizeConfig(edge_reach=reach)
+        localize(s, cfg, on_event=lambda e, b, g, o=grids: o.append(g))
         held[reach] = [bool(g.contains(np.array([[7.4, 6.5]]))[0]) for g in grids]
     assert not held[0.0][0]
-    assert all(held[3.0])
+    assert all(held[6.0])

@@ -98,11 +98,14 @@ class LocalizeConfig:
         its errors repeat from event to event, so each event counts for less
         than an independent measurement would; Grünwald & van Ommen, Bayesian
         Analysis 12(4), 2017).
-    reach : float
-        Where a click's auditory likelihood, on the grid's border, is within
-        this many nats of its peak, the grid grows by ``margin`` on that side
-        and the likelihood is computed again (once per click; 0: never): the
-        sound says the target may lie beyond what was seen plus the margin.
+    edge_reach : float
+        From a click whose first arrival is tied to an edge on, the grid covers
+        the disc of this radius about the edge (m; 0, the default: never): the
+        sound came round that edge, and the target may lie further beyond it
+        than what was seen plus the margin (a corridor's other arm the camera
+        has not looked up). 6 m brings the bench's corridor targets 4.4 m past
+        the corner onto the grid, at some 10-20 % more time per click and a
+        larger grid for a second mode to grow in (BENCHMARKS.md, issue 14).
     verdict : VerdictConfig
         When an event's estimate is ``ok``, ``uncertain`` or ``abstain``.
     credible_levels : tuple of float
@@ -126,7 +129,7 @@ class LocalizeConfig:
     repeat_discount: float = 1.0
     viewpoint_spacing: float = 0.25
     temper: float = 1.0
-    reach: float = 3.0
+    edge_reach: float = 0.0
     verdict: VerdictConfig = field(default_factory=VerdictConfig)
     credible_levels: tuple[float, ...] = (0.5, 0.9)
 
@@ -148,8 +151,8 @@ class LocalizeConfig:
             raise NlosError(f"outlier: expected a weight in [0, 1), got {self.outlier!r}")
         if not 0 <= self.repeat_discount < np.inf:
             raise NlosError(f"repeat_discount: expected >= 0, got {self.repeat_discount!r}")
-        if not 0 <= self.reach < np.inf:
-            raise NlosError(f"reach: expected >= 0 nats, got {self.reach!r}")
+        if not 0 <= self.edge_reach < np.inf:
+            raise NlosError(f"edge_reach: expected >= 0 m, got {self.edge_reach!r}")
         if not 0 < self.temper <= 1:
             raise NlosError(f"temper: expected a weight in (0, 1], got {self.temper!r}")
         if not self.viewpoint_spacing > 0:
@@ -332,8 +335,8 @@ def session_grid(session, cfg: LocalizeConfig, seen=None) -> Grid:
 class _GrowingGrid:
     """The grid over what was seen up to a time plus the margin, within the session's grid.
 
-    On the session grid's lattice, so that growing moves whole cells. :meth:`reach`
-    grows it further, beyond the session's grid, toward where a sound came from.
+    On the session grid's lattice, so that growing moves whole cells. :meth:`cover`
+    grows it further, beyond the session's grid, about where a sound came round.
     """
 
     def __init__(self, session, cfg: LocalizeConfig):
@@ -363,37 +366,28 @@ class _GrowingGrid:
             (lo[0], hi[0], lo[1], hi[1]), self.resolution, 0.0, anchor=self.full.corner
         )
 
-    def reach(self, grid: Grid, sides) -> bool:
-        """Grow ``grid`` by the margin on ``sides`` (of ``x0, x1, y0, y1``); False if it cannot.
+    def cover(self, point, radius: float) -> None:
+        """Make the grid cover the disc of ``radius`` (m) about ``point`` (2,) m from now on.
 
-        A side grows only while the grid stays within ``max_extent`` along its axis.
+        Within ``max_extent`` along each axis (the disc is cut where it would pass it).
         """
-        x0, x1, y0, y1 = grid.extent
-        lo, hi = np.array([x0, y0]), np.array([x1, y1])
-        grown = False
-        for side in sides:
-            axis, up = {"x0": (0, False), "x1": (0, True), "y0": (1, False), "y1": (1, True)}[side]
-            if hi[axis] - lo[axis] + self.margin > self.max_extent:
+        p = np.asarray(point, dtype=float)
+        lo = np.minimum(self.reach_lo, p - radius)
+        hi = np.maximum(self.reach_hi, p + radius)
+        x0, x1, y0, y1 = self.full.extent
+        # the grid without the disc, as :meth:`at` makes it
+        base_lo = np.maximum(self.lo - self.margin, [x0, y0])
+        base_hi = np.minimum(self.hi + self.margin, [x1, y1])
+        for axis in (0, 1):
+            if not np.isfinite(base_lo[axis]) or not np.isfinite(base_hi[axis]):
                 continue
-            if up:
-                hi[axis] += self.margin
-                self.reach_hi[axis] = max(self.reach_hi[axis], hi[axis])
-            else:
-                lo[axis] -= self.margin
-                self.reach_lo[axis] = min(self.reach_lo[axis], lo[axis])
-            grown = True
-        return grown
-
-
-def open_sides(loglik: np.ndarray, within: float) -> list[str]:
-    """The grid sides where a log-likelihood ``(ny, nx)`` comes within ``within`` nats of its peak.
-
-    ``x0`` / ``x1``: the first / last column, ``y0`` / ``y1``: the first / last row. A
-    likelihood still high where the grid ends says the target may lie beyond it.
-    """
-    top = float(np.max(loglik)) - within
-    edges = {"x0": loglik[:, 0], "x1": loglik[:, -1], "y0": loglik[0, :], "y1": loglik[-1, :]}
-    return [k for k, v in edges.items() if float(np.max(v)) >= top]
+            span_lo, span_hi = min(lo[axis], base_lo[axis]), max(hi[axis], base_hi[axis])
+            excess = span_hi - span_lo - self.max_extent
+            if excess > 0:  # cut the disc's overhang, the far side first
+                cut_hi = min(excess, max(hi[axis] - base_hi[axis], 0.0))
+                hi[axis] -= cut_hi
+                lo[axis] += excess - cut_hi
+        self.reach_lo, self.reach_hi = lo, hi
 
 
 def free_of(occupied: np.ndarray, grid: Grid) -> np.ndarray:
@@ -528,7 +522,11 @@ class Localizer:
         if not self._started:
             self._start(item.t)
         if isinstance(item, EventObservation):
-            # the grid grows with the map; a sound event brings the map as known then
+            # the grid grows with the map, and about the edge the sound came round; a sound
+            # event brings the map as known then
+            d = item.diffraction
+            if self.cfg.edge_reach > 0 and d is not None and d.point is not None:
+                self._growing.cover(d.point, self.cfg.edge_reach)
             free = self._follow_map(item.t, item.occupied)
             # eq. 1: the belief moves on to the event's time
             with stage(self.timer, "filter"):
@@ -587,22 +585,9 @@ class Localizer:
         with stage(self.timer, "auditory likelihood"):
             loglik = None
             if self.model is not None:
-                before = self.model_state
                 loglik, self.model_state = self.model.log_likelihood(
-                    obs, self.grid, before, f.belief
+                    obs, self.grid, self.model_state, f.belief
                 )
-                # the sound points beyond the grid: grow it that way, and look again
-                if loglik is not None and self.cfg.reach > 0:
-                    sides = open_sides(loglik, self.cfg.reach)
-                    if sides and self._growing.reach(self.grid, sides):
-                        g = self._growing.at(obs.t)
-                        f.regrid(g, free=free_of(self._known, g), new_cells="typical")
-                        self.grid = g
-                        if prior is not None:
-                            prior = f.belief.copy()
-                        loglik, self.model_state = self.model.log_likelihood(
-                            obs, self.grid, before, f.belief
-                        )
             raw = loglik
             if loglik is not None:
                 loglik = self._robust(loglik, obs.origin)

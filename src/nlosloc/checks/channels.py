@@ -15,11 +15,17 @@ import itertools
 
 import numpy as np
 
+from nlosloc.audio.beamform import whitened_spectra
 from nlosloc.checks.finding import Finding
 
 
 def gcc_tdoas(x: np.ndarray, fs: float, max_lag: float, band=None, up: int = 8) -> np.ndarray:
     """GCC-PHAT time differences of every channel pair: ``(M, M)``, s, ``tau[i, j] = t_j - t_i``.
+
+    The PHAT cross-spectrum ``X_j X_i* / |X_j X_i*|`` is the product of the two
+    channels' whitened spectra (:func:`nlosloc.audio.beamform.whitened_spectra`),
+    kept in ``band`` (out of band PHAT would weigh the noise as the signal), and
+    zero-padded ``up`` times for a lag resolution of ``1 / (up fs)``.
 
     Parameters
     ----------
@@ -30,23 +36,21 @@ def gcc_tdoas(x: np.ndarray, fs: float, max_lag: float, band=None, up: int = 8) 
     max_lag : float
         Largest |tau| searched, s.
     band : (2,) float, optional
-        The signal's band, Hz: the whitened cross-spectrum is kept there only
-        (out of band, PHAT would weigh the noise as much as the signal).
+        The signal's band, Hz (default: all of it).
     up : int
-        Lag resolution ``1 / (up fs)`` (the cross-spectrum zero-padded).
     """
     n, m = x.shape
-    nfft = 1 << int(np.ceil(np.log2(2 * n)))
-    X = np.fft.rfft(x * np.hanning(n)[:, None], nfft, axis=0)
-    f = np.fft.rfftfreq(nfft, 1.0 / fs)
-    keep = np.ones(len(f), bool) if band is None else (f >= band[0]) & (f <= band[1])
+    nfft = 1 << int(np.ceil(np.log2(max(2 * n, 64))))
+    Xw, f = whitened_spectra(x.T, fs, band if band is not None else (0.0, fs / 2), nfft)
+    full = np.zeros(nfft // 2 + 1, dtype=bool)
+    full[np.searchsorted(np.fft.rfftfreq(nfft, 1 / fs), f)] = True
     tau = np.zeros((m, m))
     k = max(int(np.ceil(max_lag * fs * up)), 1)
     for i, j in itertools.combinations(range(m), 2):
-        cross = X[:, j] * np.conj(X[:, i])
-        # R(l) = IFFT(X_j X_i* / |X_j X_i*|) over the band: a peak at the lag of j behind i
-        w = np.where(keep, cross / np.maximum(np.abs(cross), 1e-30), 0.0)
-        r = np.fft.irfft(w, up * nfft)
+        # R(l) = IFFT(X_j X_i* / |X_j X_i*|): a peak at the lag of j behind i
+        cross = np.zeros(nfft // 2 + 1, dtype=complex)
+        cross[full] = Xw[j] * np.conj(Xw[i])
+        r = np.fft.irfft(cross, up * nfft)
         lags = np.concatenate([r[-k:], r[: k + 1]])
         p = int(np.argmax(lags))
         frac = 0.0

@@ -14,16 +14,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from nlosloc.filter._validate import FilterError, as_belief, as_number
+from nlosloc.filter._validate import FilterError, as_number
+from nlosloc.filter.estimates import _prepare
 from nlosloc.filter.grid import Grid
 
 
 def _unit(belief, grid: Grid) -> np.ndarray:
-    if not isinstance(grid, Grid):
-        raise FilterError(f"grid: expected a Grid, got {type(grid).__name__}")
-    b = as_belief(belief, grid.shape)
-    b = b / b.max()
-    return b / b.sum()
+    """The belief validated and normalised to unit mass (``_prepare`` of the estimates)."""
+    return _prepare(belief, grid)[0]
 
 
 def credible_region(belief, grid: Grid, level: float) -> np.ndarray:
