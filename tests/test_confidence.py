@@ -207,6 +207,25 @@ def test_audio_on_another_clock_is_an_error():
     assert f.sure
 
 
+def test_audio_late_against_the_camera_is_named():
+    # a walk past a target in view: its bearing in the robot frame turns by ~5 deg/s, and
+    # the first arrivals follow the camera's detections only on one clock
+    from nlosloc.checks.clocks import check_audio_clock
+
+    d = tomllib.loads(builtin_scene_text("los"))
+    d["robot"] = {"waypoints": [[-1.0, -1.0], [2.0, -1.0]], "speed": 0.8, "start": 0.0}
+    d["target"]["position"] = [4.0, 0.5]
+    d["target"]["times"] = [0.5, 1.3, 2.1, 2.9, 3.7]
+    d["simulation"]["duration"] = 4.5
+    s = simulate(scene_from_dict(d, "walkby.toml")).session
+    assert check_audio_clock(s, [o.analysis for o in observe_session(s)]) == []
+    s.start_time += 0.6  # the audio recorder's clock 0.6 s ahead
+    (f,) = check_audio_clock(s, [o.analysis for o in observe_session(s)])
+    assert f.code == "clock-mismatch"
+    lag = float(f.message.split("moved by ")[1].split(" s")[0])
+    assert lag == pytest.approx(-0.6, abs=0.15)
+
+
 # --- the verdict --------------------------------------------------------------------------
 
 

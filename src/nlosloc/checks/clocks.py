@@ -1,12 +1,17 @@
-"""The audio's, the scans' and the poses' time spans: one session clock, or not.
+"""The audio's, the scans' and the poses' clocks: one session clock, or not.
 
 All times of a session are on one clock (the session format). Audio that the
 poses do not cover cannot be placed in the map; scans outside the poses' span
 are dropped unseen. A clock offset between the recorders shows as spans that
-barely overlap.
+barely overlap (:func:`check_clocks`) or, when they overlap, through the scans:
+a target the camera sees moves across the robot's view as the robot moves, and
+the first arrivals' directions follow the camera's detections only with the
+audio on the scans' clock (:func:`check_audio_clock`).
 """
 
 from __future__ import annotations
+
+import numpy as np
 
 from nlosloc.checks.finding import Finding
 
@@ -52,3 +57,74 @@ def check_clocks(session, share: float = 0.5) -> list[Finding]:
                 )
             )
     return out
+
+
+def _bearing_gap(az: float, dets: np.ndarray, centre: np.ndarray) -> float:
+    """Least |bearing gap| between ``az`` (rad) and detections ``(D, 2)`` seen from ``centre``."""
+    v = dets - centre
+    return float(np.min(np.abs(np.angle(np.exp(1j * (az - np.arctan2(v[:, 1], v[:, 0])))))))
+
+
+def check_audio_clock(
+    session,
+    analyses,
+    *,
+    lags=None,
+    frame_gap: float = 0.1,
+    tolerance: float = np.deg2rad(15.0),
+    min_events: int = 3,
+) -> list[Finding]:
+    """Finding ``clock-mismatch`` when the audio, shifted in time, follows the camera better.
+
+    For each event, the first arrival's robot-frame direction is compared with
+    the camera's detections (robot frame, on the scans' clock) in the frame
+    nearest the event's time plus a lag (within ``frame_gap`` s). The median
+    gap over the events is found for every lag (default -1.5..1.5 s by 0.05 s);
+    a lag of 0.1 s or more whose gap is under half that at lag 0 (and 1.5 deg
+    less), over ``min_events`` events matched within ``tolerance``, says the
+    audio runs off the scans' clock by about it. A robot that does not move
+    against the target tells nothing (every lag fits alike).
+    """
+    lags = np.arange(-1.5, 1.5001, 0.05) if lags is None else np.asarray(lags, dtype=float)
+    frames = [
+        (float(sc.t), np.asarray(sc.detections, dtype=float).reshape(-1, 2))
+        for sc in session.scans
+        if sc.detections is not None and len(sc.detections)
+    ]
+    if not frames or not analyses:
+        return []
+    ft = np.array([f[0] for f in frames])
+    centre = np.mean(np.asarray(session.array, dtype=float)[:, :2], axis=0)
+    firsts = [an.first for an in analyses if getattr(an, "first", None) is not None]
+    gaps = np.full((len(lags), len(firsts)), np.nan)
+    for i, lag in enumerate(lags):
+        for j, a in enumerate(firsts):
+            k = int(np.argmin(np.abs(ft - (a.onset + lag))))
+            if abs(ft[k] - (a.onset + lag)) <= frame_gap:
+                g = _bearing_gap(a.azimuth, frames[k][1], centre)
+                gaps[i, j] = g if g <= tolerance else np.nan
+    used = np.sum(np.isfinite(gaps), axis=1)
+    med = np.array(
+        [
+            np.nanmedian(row) if n >= min_events else np.inf
+            for row, n in zip(gaps, used, strict=True)
+        ]
+    )
+    i0 = int(np.argmin(np.abs(lags)))
+    best = int(np.argmin(med))
+    if not np.isfinite(med[best]) or abs(lags[best]) < 0.1:
+        return []
+    at0 = med[i0]
+    if np.isfinite(at0) and (med[best] > 0.5 * at0 or at0 - med[best] < np.deg2rad(1.5)):
+        return []
+    name = getattr(session, "source", "session")
+    shown = f"{np.rad2deg(at0):.1f} deg" if np.isfinite(at0) else "none matched"
+    return [
+        Finding(
+            "clock-mismatch",
+            f"{name}/audio: the first arrivals follow the camera's detections best with the "
+            f"audio's times moved by {lags[best]:+.2f} s ({np.rad2deg(med[best]):.1f} deg apart "
+            f"against {shown} as recorded, {int(used[best])} events): audio and scans on "
+            "different clocks?",
+        )
+    ]

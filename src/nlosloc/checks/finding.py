@@ -46,6 +46,9 @@ class Finding:
 def check_session(session, analyses=None) -> list[Finding]:
     """Every check on a session: scans against poses, clocks, and (given ``analyses``) channels.
 
+    With ``analyses`` the audio's clock is also checked against the camera's
+    detections (:func:`~nlosloc.checks.clocks.check_audio_clock`).
+
     Parameters
     ----------
     session : nlosloc.io.Session
@@ -53,10 +56,10 @@ def check_session(session, analyses=None) -> list[Finding]:
         The front end's events (the channel-order check needs their first arrivals).
     """
     from nlosloc.checks.channels import check_channel_order
-    from nlosloc.checks.clocks import check_clocks
+    from nlosloc.checks.clocks import check_audio_clock, check_clocks
     from nlosloc.checks.scans import check_scans_against_poses
 
     out = check_clocks(session) + check_scans_against_poses(session)
     if analyses:
-        out += check_channel_order(session, analyses)
+        out += check_channel_order(session, analyses) + check_audio_clock(session, analyses)
     return out
