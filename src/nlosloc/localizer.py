@@ -683,6 +683,7 @@ def localize(
     observed=None,
     on_event=None,
     checks: bool = True,
+    findings=None,
 ) -> LocalizeResult:
     """Localize the target through a session: :meth:`Localizer.step` over its frames and events.
 
@@ -711,6 +712,9 @@ def localize(
     checks : bool
         Run the session checks (:func:`nlosloc.checks.check_session`) and pass
         their findings to every event's verdict.
+    findings : list of Finding, optional
+        What the session checks found on this session, to reuse (methods
+        compared on one session share them, as they share ``observed``).
 
     Returns
     -------
@@ -719,10 +723,11 @@ def localize(
     cfg = cfg or LocalizeConfig()
     if observed is None:
         observed = observe_session(session, cfg.observe, timer=timer)
-    findings = []
-    if checks:
-        with stage(timer, "checks"):
-            findings = check_session(session, [o.analysis for o in observed])
+    if findings is None:
+        findings = []
+        if checks:
+            with stage(timer, "checks"):
+                findings = check_session(session, [o.analysis for o in observed])
     loc = Localizer(
         session, cfg, calibration, keep_beliefs=keep_beliefs, timer=timer, findings=findings
     )

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from nlosloc.configfile import ConfigError
+from nlosloc.sim.geometry import ray_cast
 
 STATUSES = ("ok", "uncertain", "abstain")
 
@@ -95,23 +96,14 @@ class Verdict:
 def ray_hit(origin, bearing: float, walls) -> float:
     """Distance along the ray ``origin + t (cos b, sin b)`` to the first wall, m (inf: none).
 
-    Either face counts (a wall blocks the camera's view from both sides).
+    Either face counts (a wall blocks the camera's view from both sides):
+    :func:`nlosloc.sim.geometry.ray_cast` over the walls' ends.
     """
-    o = np.asarray(origin, dtype=float)
-    d = np.array([np.cos(bearing), np.sin(bearing)])
-    best = np.inf
-    for w in walls:
-        # o + t d = p0 + u e: solve the 2 x 2 system for (t, u)
-        e = np.asarray(w.p1, float) - np.asarray(w.p0, float)
-        den = d[0] * -e[1] - d[1] * -e[0]
-        if abs(den) < 1e-12:
-            continue
-        r = np.asarray(w.p0, float) - o
-        t = (r[0] * -e[1] - r[1] * -e[0]) / den
-        u = (d[0] * r[1] - d[1] * r[0]) / den
-        if t > 0 and 0 <= u <= 1:
-            best = min(best, float(t))
-    return best
+    if not walls:
+        return float("inf")
+    a = np.array([np.asarray(w.p0, float) for w in walls])
+    b = np.array([np.asarray(w.p1, float) for w in walls])
+    return float(ray_cast(np.asarray(origin, float), [bearing], a, b)[0])
 
 
 def event_reasons(
@@ -255,7 +247,7 @@ def evidence(obs) -> dict:
         },
         "loss_db": None if obs.loss_db is None else float(obs.loss_db),
     }
-    for a, r in zip(an.arrivals[1:], obs.reflections, strict=False):
+    for a, r in zip(an.arrivals[1:], obs.reflections, strict=True):
         wall = None
         if r.matched and r.index is not None:
             w = obs.walls[r.index]

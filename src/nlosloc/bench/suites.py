@@ -367,9 +367,11 @@ def run_case(case: Case, methods=None, doa: bool = True) -> dict:
         ``meta`` of the recording and ``simulate_s`` (time to make it).
     """
     from nlosloc.bench.arrivals import score_paths
+    from nlosloc.checks import check_session
     from nlosloc.localizer import METHODS, LocalizeConfig, localize
     from nlosloc.observe import observe_session
     from nlosloc.timing import StageTimer
+    from nlosloc.timing import stage as stage_of
 
     methods = METHODS if methods is None else tuple(methods)
     t0 = time.perf_counter()
@@ -384,6 +386,8 @@ def run_case(case: Case, methods=None, doa: bool = True) -> dict:
     t = time.perf_counter()
     try:
         observations = observe_session(session, cfg0.observe, timer=shared)
+        with stage_of(shared, "checks"):
+            findings = check_session(session, [o.analysis for o in observations])
     except Exception as crash:  # the front end or perception crashed: every method with it
         observations, failed = None, f"{type(crash).__name__}: {crash}"
     observe_s = time.perf_counter() - t
@@ -407,6 +411,7 @@ def run_case(case: Case, methods=None, doa: bool = True) -> dict:
                 observed=observations,
                 keep_beliefs=outline is not None,
                 on_event=lambda e, b, g, out=levels: out.append(_truth_level(truths, e, b, g)),
+                findings=findings,
             )
         except Exception as crash:  # a crash is a result to report (its clicks count as missed)
             timing[method] = {"error": f"{type(crash).__name__}: {crash}", "frames": frames}

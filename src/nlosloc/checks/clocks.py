@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from nlosloc.angles import wrap_angle
 from nlosloc.checks.finding import Finding
 
 
@@ -62,7 +63,7 @@ def check_clocks(session, share: float = 0.5) -> list[Finding]:
 def _bearing_gap(az: float, dets: np.ndarray, centre: np.ndarray) -> float:
     """Least |bearing gap| between ``az`` (rad) and detections ``(D, 2)`` seen from ``centre``."""
     v = dets - centre
-    return float(np.min(np.abs(np.angle(np.exp(1j * (az - np.arctan2(v[:, 1], v[:, 0])))))))
+    return float(np.min(np.abs(wrap_angle(az - np.arctan2(v[:, 1], v[:, 0])))))
 
 
 def check_audio_clock(

@@ -16,32 +16,24 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
+from nlosloc.angles import wrap_angle
 from nlosloc.checks.finding import Finding
-from nlosloc.perception.scan import beam_angles
+from nlosloc.perception.scan import beam_angles, map_to_robot, robot_to_map
 
 
 def relative_pose(pa, pb) -> np.ndarray:
     """Pose ``b`` in the robot frame of pose ``a``: ``[dx, dy, dyaw]`` (m, rad).
 
-    ``p_a = R(dyaw) p_b + [dx, dy]`` maps a point from frame b to frame a.
+    ``p_a = R(dyaw) p_b + [dx, dy]`` maps a point from frame b to frame a
+    (:func:`~nlosloc.perception.scan.robot_to_map` with this pose does it).
     """
-    ca, sa = np.cos(pa[2]), np.sin(pa[2])
-    d = np.asarray(pb[:2], float) - np.asarray(pa[:2], float)
-    return np.array([ca * d[0] + sa * d[1], -sa * d[0] + ca * d[1], _wrap(pb[2] - pa[2])])
-
-
-def _wrap(a: float) -> float:
-    return float(np.angle(np.exp(1j * a)))
-
-
-def _apply(T, p: np.ndarray) -> np.ndarray:
-    c, s = np.cos(T[2]), np.sin(T[2])
-    return np.column_stack([c * p[:, 0] - s * p[:, 1] + T[0], s * p[:, 0] + c * p[:, 1] + T[1]])
+    d = map_to_robot(np.asarray(pb[:2], float)[None, :], pa)[0]
+    return np.array([d[0], d[1], float(wrap_angle(pb[2] - pa[2]))])
 
 
 def residual(T, src: np.ndarray, tree: cKDTree, keep: float = 0.9) -> float:
     """Mean of the ``keep`` share of least nearest-neighbour distances of ``T src``, m."""
-    d, _ = tree.query(_apply(T, src))
+    d, _ = tree.query(robot_to_map(src, T))
     n = max(int(keep * len(d)), 1)
     return float(np.mean(np.partition(d, n - 1)[:n]))
 
@@ -70,7 +62,7 @@ def icp(src: np.ndarray, dst: np.ndarray, init, iterations: int = 40, keep: floa
     T = np.asarray(init, dtype=float).copy()
     n = max(int(keep * len(src)), 3)
     for _ in range(iterations):
-        moved = _apply(T, src)
+        moved = robot_to_map(src, T)
         d, j = tree.query(moved)
         sel = np.argpartition(d, n - 1)[:n]
         a, b = src[sel], dst[j[sel]]
@@ -148,7 +140,7 @@ def check_scans_against_poses(
         r_odo = residual(odo, src, tree)
         fits = [icp(src, dst, init) for init in (odo, np.zeros(3), flip)]
         T, r_icp = min(fits, key=lambda f: f[1])
-        off = np.hypot(*(T[:2] - odo[:2])), abs(_wrap(T[2] - odo[2]))
+        off = np.hypot(*(T[:2] - odo[:2])), abs(float(wrap_angle(T[2] - odo[2])))
         moving = (
             max(np.hypot(*odo[:2]), np.hypot(*T[:2])) >= min_motion
             or max(abs(odo[2]), abs(T[2])) >= min_turn

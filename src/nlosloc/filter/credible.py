@@ -19,11 +19,6 @@ from nlosloc.filter.estimates import _prepare
 from nlosloc.filter.grid import Grid
 
 
-def _unit(belief, grid: Grid) -> np.ndarray:
-    """The belief validated and normalised to unit mass (``_prepare`` of the estimates)."""
-    return _prepare(belief, grid)[0]
-
-
 def credible_region(belief, grid: Grid, level: float) -> np.ndarray:
     """The HPD region holding ``level`` of the belief: ``(ny, nx)`` bool.
 
@@ -41,7 +36,7 @@ def credible_region(belief, grid: Grid, level: float) -> np.ndarray:
         The fewest densest cells whose mass reaches ``level`` (on a tie at the
         threshold, every cell as dense as the last one taken).
     """
-    p = _unit(belief, grid)
+    p = _prepare(belief, grid)[0]
     level = as_number(level, "level", lo=0.0, allow_lo=False, hi=1.0 + 1e-12)
     flat = np.sort(p.ravel())[::-1]
     # the threshold density: the k-th densest cell, k the first with cumsum >= level
@@ -54,7 +49,7 @@ def credible_areas(belief, grid: Grid, levels=(0.5, 0.9)) -> tuple[float, ...]:
 
     Each is the number of cells of :func:`credible_region` times ``resolution^2``.
     """
-    p = _unit(belief, grid)
+    p = _prepare(belief, grid)[0]
     flat = np.sort(p.ravel())[::-1]
     cum = np.cumsum(flat)
     out = []
@@ -84,7 +79,7 @@ def credible_level(belief, grid: Grid, point) -> float:
     point : (2,) array_like
         ``[x, y]``, metres.
     """
-    p = _unit(belief, grid)
+    p = _prepare(belief, grid)[0]
     xy = np.asarray(point, dtype=float).reshape(1, 2)
     if not np.all(np.isfinite(xy)):
         raise FilterError(f"point: expected finite [x, y] m, got {point!r}")
