@@ -19,7 +19,8 @@ import pytest
 import soundfile as sf
 
 from nlosloc.errors import SessionError
-from nlosloc.io import SESSION_FORMAT, Scan, Session, read_session, write_session
+from nlosloc.io import SESSION_FORMAT, ReadLimits, Scan, Session, read_session, write_session
+from nlosloc.io.files import OutputError
 from nlosloc.sim.scene import load_scene
 from nlosloc.sim.simulate import simulate
 
@@ -120,20 +121,36 @@ def test_round_trip_edge_values(tmp_path):
     )
     write_session(session, tmp_path)
     assert not (tmp_path / "truth.csv").exists()
-    back = read_session(tmp_path)
+    # beyond what the reader accepts by default (0.015 s, a 3.4e38 sample, y = -1e300)
+    with pytest.raises(SessionError, match="too short"):
+        read_session(tmp_path)
+    anything = ReadLimits(min_duration=0.0, max_sample=math.inf, extent=math.inf)
+    back = read_session(tmp_path, anything)
     assert_sessions_equal(back, session)
     assert back.meta["generator"]["scene"] == session.meta["generator"]["scene"]
     assert "p_detect" not in tomllib.loads((tmp_path / "session.toml").read_text())["camera"]
 
 
-def test_write_removes_stale_truth(tmp_path, simulated):
+def test_write_replaces_a_session_whole_and_only_when_forced(tmp_path, simulated):
     session, _ = simulated
     write_session(session, tmp_path)
     assert (tmp_path / "truth.csv").exists()
+    (tmp_path / "result.json").write_text("{}")  # a stale result beside the session
     no_truth = Session(**{**session.__dict__, "truth": None})
-    write_session(no_truth, tmp_path)
+    with pytest.raises(OutputError, match="not empty .*--force"):
+        write_session(no_truth, tmp_path)
+    assert (tmp_path / "truth.csv").exists()  # refused: nothing touched
+    write_session(no_truth, tmp_path, force=True)
     assert not (tmp_path / "truth.csv").exists()
+    assert not (tmp_path / "result.json").exists()
     assert read_session(tmp_path).truth is None
+    assert [p.name for p in tmp_path.parent.iterdir() if ".partial-" in p.name] == []
+    other = tmp_path.with_name(tmp_path.name + "-other")
+    other.mkdir()
+    (other / "notes.txt").write_text("mine")
+    with pytest.raises(OutputError, match="not a session folder"):
+        write_session(no_truth, other, force=True)
+    assert (other / "notes.txt").read_text() == "mine"
 
 
 # ---------------------------------------------------------------------------
@@ -207,7 +224,7 @@ def test_truth_csv(simulated):
 
 # fixture folder -> (file the message must name, what it must say)
 BAD_SESSIONS = {
-    "wrong_channel_count": ("audio.wav", r"expected 3 channels .*, got 2"),
+    "wrong_channel_count": ("audio.wav", r"expected 4 channels .*, got 3"),
     "nan_audio": ("audio.wav", r"NaN or inf sample \(first at sample 100\)"),
     "missing_audio": ("audio.wav", r"missing audio file"),
     "poses_not_increasing": ("poses.csv", r"line 4: times must increase"),
@@ -223,7 +240,7 @@ BAD_SESSIONS = {
         "session.toml",
         r"format: expected 'nlosloc-session/1', got 'nlosloc-session/2'",
     ),
-    "truth_bad_header": ("truth.csv", r"expected header t,x,y"),
+    "array_collinear": ("session.toml", r"array\.positions: the microphones are collinear"),
 }
 
 
@@ -239,8 +256,8 @@ def test_bad_session_fixture(case):
 
 def test_valid_fixture_reads():
     session = read_session(SESSIONS / "valid")
-    assert session.audio.shape == (800, 2)
-    assert session.sample_rate == 16000
+    assert session.audio.shape == (800, 3)
+    assert session.sample_rate == 8000
     assert len(session.poses) == 4
     assert [s.detections is None for s in session.scans] == [False, False, True]
     assert_sessions_equal(session, make_fixtures.tiny_session())
@@ -309,14 +326,14 @@ def _edit(path: Path, old: str, new: str):
             "session.toml",
             "max_range = 6.0",
             "max_range = 0.0",
-            r"camera\.max_range: expected > 0",
+            r"camera\.max_range: expected a number in \(0, 100\]",
             id="max-range-zero",
         ),
         pytest.param(
             "session.toml",
             "p_detect = 0.9",
             "p_detect = 1.5",
-            r"camera\.p_detect: expected a prob",
+            r"camera\.p_detect: expected a number in \[0, 1\]",
             id="p-detect-above-1",
         ),
         pytest.param(
@@ -354,7 +371,7 @@ def _edit(path: Path, old: str, new: str):
             "scans.jsonl",
             '"ranges": [2.0',
             '"ranges": [-2.0',
-            r"line 1: ranges: expected finite",
+            r"line 1: ranges\[0\]: expected a number in \[0, 100\]",
             id="negative-range",
         ),
         pytest.param(
@@ -368,14 +385,14 @@ def _edit(path: Path, old: str, new: str):
             "scans.jsonl",
             '{"x": 1.5',
             '{"x": "1.5"',
-            r"line 1: detections: expected objects",
+            r"line 1: detections\[0\]\.x: expected a finite number, got '1\.5'",
             id="detection-x-string",
         ),
         pytest.param(
             "scans.jsonl",
             '{"x": 1.5',
             '{"x": true',
-            r"line 1: detections: expected objects",
+            r"line 1: detections\[0\]\.x: expected a finite number, got True",
             id="detection-x-bool",
         ),
         pytest.param(

@@ -23,6 +23,28 @@ class ConfigError(NlosError, ValueError):
     """A config file or table is invalid."""
 
 
+def as_finite(v) -> float | None:
+    """``v`` as a float when it is a finite real number (not a bool), else None.
+
+    An integer too large for a float (a TOML or JSON file may hold one of 400
+    digits) is not finite.
+    """
+    if isinstance(v, bool) or not isinstance(v, int | float):
+        return None
+    try:
+        f = float(v)
+    except OverflowError:
+        return None
+    return f if math.isfinite(f) else None
+
+
+def shown(v) -> str:
+    """A value for a one-line message: its repr, cut to 40 characters (a long integer named)."""
+    if isinstance(v, int) and not isinstance(v, bool) and abs(v) >= 10**30:
+        return "an integer too large for a float"
+    return repr(v)[:40]
+
+
 def require_positive(cfg, *names: str) -> None:
     """Raise :class:`ConfigError` unless every field ``names`` of ``cfg`` is finite and > 0."""
     for name in names:
@@ -93,6 +115,10 @@ def read_toml(path, error=ConfigError, what: str = "config") -> dict:
         raise error(f"{p}: malformed TOML: {e}") from None
     except UnicodeDecodeError:
         raise error(f"{p}: not a text file") from None
+    except RecursionError:
+        raise error(f"{p}: malformed TOML: nested too deeply") from None
+    except ValueError as e:  # an integer of more digits than Python converts
+        raise error(f"{p}: malformed TOML: {e}") from None
 
 
 def load_config(cls, path):

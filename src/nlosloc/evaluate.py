@@ -8,12 +8,12 @@ truth.
 from __future__ import annotations
 
 import json
-import math
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from nlosloc.configfile import as_finite, shown
 from nlosloc.errors import NlosError
 
 RESULT_FORMAT = "nlosloc-result/1"
@@ -51,7 +51,7 @@ def read_result(path) -> list[ResultEvent]:
         raise ResultError(f"{p}: no such result file")
     try:
         data = json.loads(p.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as e:
+    except (ValueError, RecursionError) as e:  # JSON, UTF-8, a too long integer, deep nesting
         raise ResultError(f"{p}: not JSON: {str(e)[:80]}") from None
     if not isinstance(data, dict) or data.get("format") != RESULT_FORMAT:
         got = data.get("format") if isinstance(data, dict) else type(data).__name__
@@ -65,10 +65,13 @@ def read_result(path) -> list[ResultEvent]:
             raise ResultError(f"{p}: events[{k}]: expected an object")
         vals = {}
         for key in ("t", "x", "y"):
-            v = entry.get(key)
-            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-                raise ResultError(f"{p}: events[{k}].{key}: expected a finite number, got {v!r}")
-            vals[key] = float(v)
+            v = as_finite(entry.get(key))
+            if v is None or abs(v) > 1e10:
+                want = "a finite number" if v is None else "a number in [-1e10, 1e10]"
+                raise ResultError(
+                    f"{p}: events[{k}].{key}: expected {want}, got {shown(entry.get(key))}"
+                )
+            vals[key] = v
         status = entry.get("status")
         if status is not None and status not in ("ok", "uncertain", "abstain"):
             raise ResultError(

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from nlosloc.checks import Finding, check_session
+from nlosloc.checks import Finding, check_session, input_findings
 from nlosloc.configfile import config_to_dict, config_to_toml, load_config
 from nlosloc.errors import NlosError
 from nlosloc.evaluate import RESULT_FORMAT
@@ -31,10 +31,12 @@ from nlosloc.filter import (
     sigma_radius,
 )
 from nlosloc.io import Scan
+from nlosloc.io.files import atomic_text
 from nlosloc.likelihood.models import AuditoryModel, DirectModel, PaperModel, PhysicsModel
 from nlosloc.likelihood.physics import PhysicsConfig
 from nlosloc.likelihood.visual import log_camera
 from nlosloc.observe import EventObservation, ObserveConfig, observe_session
+from nlosloc.poses import interpolate_pose
 from nlosloc.timing import stage
 from nlosloc.verdict import Verdict, VerdictConfig, event_reasons, evidence
 
@@ -60,7 +62,9 @@ class LocalizeConfig:
         map). A hidden target is by definition beyond what the camera saw (a
         corridor's other arm, behind a wall), so this reaches a few metres past it.
     max_extent : float
-        Largest grid side, m.
+        Largest grid side, m. Past it the grid is a window that follows the
+        robot (the robot and ``margin`` about it always inside), so that walks of
+        any length keep the target's surroundings on the grid.
     speed : float
         Typical target speed for the random-walk motion model, m/s (the
         filter's default, :class:`nlosloc.filter.FilterConfig`).
@@ -269,9 +273,8 @@ class LocalizeResult:
         }
 
     def write(self, path) -> None:
-        """Write ``nlosloc-result/1`` JSON."""
-        with open(path, "w") as fh:
-            json.dump(self.to_json(), fh, indent=2)
+        """Write ``nlosloc-result/1`` JSON (atomically: the old file or the new, never part)."""
+        atomic_text(path, json.dumps(self.to_json(), indent=2, allow_nan=False))
 
 
 def robust_log_likelihood(loglik: np.ndarray, outlier: float, weight: float = 1.0) -> np.ndarray:
@@ -333,38 +336,49 @@ def session_grid(session, cfg: LocalizeConfig, seen=None) -> Grid:
 
 
 class _GrowingGrid:
-    """The grid over what was seen up to a time plus the margin, within the session's grid.
+    """The grid over what was seen up to a time plus the margin: a window that follows the robot.
 
-    On the session grid's lattice, so that growing moves whole cells. :meth:`cover`
-    grows it further, beyond the session's grid, about where a sound came round.
+    On the session grid's lattice, so that growing or sliding moves whole cells.
+    While what was seen spans at most ``max_extent`` along an axis the grid covers
+    it all; past that it is a window of ``max_extent`` that holds the robot and
+    the margin about it, moved as little as that needs (a walk of any length).
+    :meth:`cover` grows it further, about where a sound came round.
     """
 
     def __init__(self, session, cfg: LocalizeConfig):
         self.seen = seen_points(session)
-        self.full = session_grid(session, cfg, self.seen)
+        self.anchor = session_grid(session, cfg, self.seen).corner
+        self.poses = session.poses
         self.margin = cfg.margin
         self.max_extent = cfg.max_extent
         self.resolution = cfg.resolution
         self.k = 0
         self.lo = np.full(2, np.inf)
         self.hi = np.full(2, -np.inf)
+        self.base_lo = np.full(2, np.nan)  # the last window, before any reach
+        self.base_hi = np.full(2, np.nan)
         self.reach_lo = np.full(2, np.inf)
         self.reach_hi = np.full(2, -np.inf)
 
     def at(self, t: float) -> Grid:
-        """The grid at time ``t`` (never smaller than at an earlier time)."""
+        """The grid at time ``t``: what was seen by then plus the margin, within the window."""
         while self.k < len(self.seen) and (self.seen[self.k][0] <= t or np.isinf(self.lo[0])):
             xy = self.seen[self.k][1]
             if len(xy):
                 self.lo = np.minimum(self.lo, xy.min(axis=0))
                 self.hi = np.maximum(self.hi, xy.max(axis=0))
             self.k += 1
-        x0, x1, y0, y1 = self.full.extent
-        lo = np.minimum(np.maximum(self.lo - self.margin, [x0, y0]), self.reach_lo)
-        hi = np.maximum(np.minimum(self.hi + self.margin, [x1, y1]), self.reach_hi)
-        return Grid.covering(
-            (lo[0], hi[0], lo[1], hi[1]), self.resolution, 0.0, anchor=self.full.corner
-        )
+        lo, hi = self.lo - self.margin, self.hi + self.margin
+        tt = float(np.clip(t, self.poses[0, 0], self.poses[-1, 0]))
+        robot = interpolate_pose(self.poses, tt)[:2]
+        lo, hi = follow_window(lo, hi, robot, self.margin, self.base_lo, self.max_extent)
+        self.base_lo, self.base_hi = lo, hi
+        reach_lo, reach_hi = np.minimum(lo, self.reach_lo), np.maximum(hi, self.reach_hi)
+        # a reach the window has moved away from is dropped
+        far = reach_hi - reach_lo > self.max_extent + 1e-9
+        self.reach_lo[far], self.reach_hi[far] = np.inf, -np.inf
+        lo, hi = np.where(far, lo, reach_lo), np.where(far, hi, reach_hi)
+        return Grid.covering((lo[0], hi[0], lo[1], hi[1]), self.resolution, 0.0, anchor=self.anchor)
 
     def cover(self, point, radius: float) -> None:
         """Make the grid cover the disc of ``radius`` (m) about ``point`` (2,) m from now on.
@@ -374,10 +388,8 @@ class _GrowingGrid:
         p = np.asarray(point, dtype=float)
         lo = np.minimum(self.reach_lo, p - radius)
         hi = np.maximum(self.reach_hi, p + radius)
-        x0, x1, y0, y1 = self.full.extent
-        # the grid without the disc, as :meth:`at` makes it
-        base_lo = np.maximum(self.lo - self.margin, [x0, y0])
-        base_hi = np.minimum(self.hi + self.margin, [x1, y1])
+        # the grid without the disc, as :meth:`at` last made it
+        base_lo, base_hi = self.base_lo, self.base_hi
         for axis in (0, 1):
             if not np.isfinite(base_lo[axis]) or not np.isfinite(base_hi[axis]):
                 continue
@@ -388,6 +400,41 @@ class _GrowingGrid:
                 hi[axis] -= cut_hi
                 lo[axis] += excess - cut_hi
         self.reach_lo, self.reach_hi = lo, hi
+
+
+def follow_window(lo, hi, robot, margin: float, prev_lo, size: float):
+    """Per axis, ``[lo, hi]`` if it is at most ``size`` long, else a window of ``size`` inside it.
+
+    The window holds ``robot +- margin`` and starts as near the previous
+    window's start ``prev_lo`` as that allows (NaN: none yet), so that it
+    slides with the robot and no further.
+
+    Parameters
+    ----------
+    lo, hi : (2,) array
+        What the grid would cover, m.
+    robot : (2,) array
+        The robot's position, m.
+    margin, size : float
+        m.
+    prev_lo : (2,) array
+        The previous window's low corner, m.
+
+    Returns
+    -------
+    (lo, hi) : (2,) arrays
+        m.
+    """
+    lo, hi = np.array(lo, dtype=float), np.array(hi, dtype=float)
+    for a in (0, 1):
+        if not hi[a] - lo[a] > size:
+            continue
+        # from the previous window (the first: centred on the robot)
+        w0 = prev_lo[a] if np.isfinite(prev_lo[a]) else robot[a] - 0.5 * size
+        w0 = min(max(w0, robot[a] + margin - size), robot[a] - margin)  # the robot inside
+        w0 = min(max(w0, lo[a]), hi[a] - size)  # and nothing but what was seen
+        lo[a], hi[a] = w0, w0 + size
+    return lo, hi
 
 
 def free_of(occupied: np.ndarray, grid: Grid) -> np.ndarray:
@@ -715,19 +762,23 @@ def localize(
     findings : list of Finding, optional
         What the session checks found on this session, to reuse (methods
         compared on one session share them, as they share ``observed``).
+        Otherwise the findings also hold what the reader read past and each
+        event the front end dropped (:func:`nlosloc.checks.input_findings`).
 
     Returns
     -------
     LocalizeResult
     """
     cfg = cfg or LocalizeConfig()
+    dropped: list = []
     if observed is None:
-        observed = observe_session(session, cfg.observe, timer=timer)
+        observed = observe_session(session, cfg.observe, timer=timer, dropped=dropped)
     if findings is None:
         findings = []
         if checks:
             with stage(timer, "checks"):
                 findings = check_session(session, [o.analysis for o in observed])
+        findings = findings + input_findings(session, dropped, len(observed))
     loc = Localizer(
         session, cfg, calibration, keep_beliefs=keep_beliefs, timer=timer, findings=findings
     )

@@ -167,7 +167,12 @@ def array_centre(session, pose) -> np.ndarray:
 
 
 def observe_session(
-    session, cfg: ObserveConfig | None = None, progress=None, occupancy=None, timer=None
+    session,
+    cfg: ObserveConfig | None = None,
+    progress=None,
+    occupancy=None,
+    timer=None,
+    dropped=None,
 ):
     """Run the front end and tie every event to the perceived map.
 
@@ -182,13 +187,16 @@ def observe_session(
         of the session (so the caller need not build it again).
     timer : nlosloc.timing.StageTimer, optional
         Adds the time of the front end's stages and of perception.
+    dropped : list, optional
+        Gets ``(t, reason)`` of every detected event without arrivals
+        (:func:`~nlosloc.audio.frontend.analyse_audio`).
 
     Returns
     -------
     list of EventObservation
     """
     cfg = cfg or ObserveConfig()
-    analyses = analyse_audio(session, cfg.frontend, timer=timer)
+    analyses = analyse_audio(session, cfg.frontend, timer=timer, dropped=dropped)
     grid = OccupancyGrid(resolution=cfg.resolution) if occupancy is None else occupancy
     scans = sorted(session.scans, key=lambda s: s.t)
     t_lo, t_hi = session.poses[0, 0], session.poses[-1, 0]

@@ -459,6 +459,8 @@ def _measure(
         )
         p = srp_map(Xw[None], steer[i[0] : i[-1] + 1])[0]
     peaks = local_peaks(p, grid, min_rel=0.5, min_sep=cfg.same_direction)
+    if not peaks:  # a flat (or undefined) response: no direction in this window
+        return None
     az1 = min(peaks, key=lambda q: abs((q[0] - az + math.pi) % (2 * math.pi) - math.pi))[0]
     if not has_elevation and known:
         t = onset / fs + t0  # the onset the arrival would have (as extract_arrivals sets it)

@@ -144,8 +144,24 @@ def _noise_segment(audio, fs, start, prev_stop, span, lookback):
     return audio[a:b]
 
 
+def remove_dc(audio: np.ndarray) -> np.ndarray:
+    """The recording less each channel's median: the offset real ADCs and MEMS mics add.
+
+    Parameters
+    ----------
+    audio : (n_samples, n_channels) array
+
+    Returns
+    -------
+    numpy.ndarray
+        Same shape; ``audio`` itself when no channel has an offset.
+    """
+    offset = np.median(audio, axis=0)
+    return audio if not np.any(offset) else audio - offset.astype(audio.dtype)
+
+
 def analyse_audio(
-    session, cfg: FrontEndConfig | None = None, progress=None, timer=None
+    session, cfg: FrontEndConfig | None = None, progress=None, timer=None, dropped=None
 ) -> list[EventAnalysis]:
     """Run the auditory front end over a session.
 
@@ -159,6 +175,10 @@ def analyse_audio(
         Adds the time of event detection, of beamforming (the short-time
         direction maps), of the joint multi-path fit and of the rest of arrival
         extraction (band, noise, onsets, direction refinement, spectra).
+    dropped : list, optional
+        Gets ``(t, reason)`` for each detected event that yielded no arrival
+        (session time of its detection, s; one line of why), so that none is
+        lost unsaid.
 
     Returns
     -------
@@ -166,8 +186,9 @@ def analyse_audio(
         In time order.
     """
     cfg = cfg or FrontEndConfig()
-    audio, fs = session.audio, session.sample_rate
+    fs = session.sample_rate
     with stage(timer, "event detection"):
+        audio = remove_dc(session.audio)
         events = detect_events(audio, fs, cfg.events)
     out = []
     prev_stop = 0
@@ -207,6 +228,18 @@ def analyse_audio(
         noise_power = ref.power
         prev_stop = ev.stop
         if not arrivals:
+            if dropped is not None:
+                dropped.append(
+                    (
+                        session.start_time + ev.start / fs,
+                        f"no arrival stood out of the noise in {band[0]:.0f}-{band[1]:.0f} Hz "
+                        + (
+                            f"(event peak {ev.peak_db:.1f} dB above the floor)"
+                            if ev.peak_db < 200
+                            else "(on a silent floor)"
+                        ),
+                    )
+                )
             continue
         t = next((a.onset for a in arrivals if not a.vertical), arrivals[0].onset)
         # the SLAM pose at every onset and at the event's time, in one interpolation

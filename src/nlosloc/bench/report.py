@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from nlosloc.bench.arrivals import summarize_paths
+from nlosloc.io.files import atomic_write
 
 
 def event_stages() -> tuple[str, ...]:
@@ -555,7 +556,7 @@ def _save(fig, path):
     import matplotlib.pyplot as plt
 
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    atomic_write(path, lambda p: fig.savefig(p, dpi=110))
     plt.close(fig)
     return path
 

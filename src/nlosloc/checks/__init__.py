@@ -12,9 +12,12 @@ called ``ok``.
 * :func:`~nlosloc.checks.clocks.check_clocks` - the audio's, scans' and poses'
   time spans (``clock-mismatch``);
 * :func:`~nlosloc.checks.channels.check_channel_order` - the first arrivals'
-  TDOAs against the array geometry (``channel-order``).
+  TDOAs against the array geometry (``channel-order``);
+* :func:`~nlosloc.checks.finding.input_findings` - what the reader read past
+  and the events the front end dropped (``audio-truncated``, ``truth-ignored``,
+  ``event-dropped``, ``no-events``): bearing on no event, but never unsaid.
 """
 
-from nlosloc.checks.finding import Finding, check_session
+from nlosloc.checks.finding import Finding, check_session, input_findings
 
-__all__ = ["Finding", "check_session"]
+__all__ = ["Finding", "check_session", "input_findings"]

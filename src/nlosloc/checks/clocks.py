@@ -79,12 +79,15 @@ def check_audio_clock(
 
     For each event, the first arrival's robot-frame direction is compared with
     the camera's detections (robot frame, on the scans' clock) in the frame
-    nearest the event's time plus a lag (within ``frame_gap`` s). The median
-    gap over the events is found for every lag (default -1.5..1.5 s by 0.05 s);
-    a lag of 0.1 s or more whose gap is under half that at lag 0 (and 1.5 deg
-    less), over ``min_events`` events matched within ``tolerance``, says the
-    audio runs off the scans' clock by about it. A robot that does not move
-    against the target tells nothing (every lag fits alike).
+    nearest the event's time plus a lag (within ``frame_gap`` s, or 0.6 of the
+    camera's frame interval if that is longer). The median gap over the events
+    is found for every lag (default -1.5..1.5 s by 0.05 s); a lag of 0.1 s or
+    more whose gap is under half that at lag 0 (and 1.5 deg less), over
+    ``min_events`` events matched within ``tolerance``, says the audio runs off
+    the scans' clock by about it. As recorded (lag 0) ``min_events`` events must
+    have a frame with a detection to compare with: fewer say nothing against the
+    clock. A robot that does not move against the target tells nothing either
+    (every lag fits alike).
     """
     lags = np.arange(-1.5, 1.5001, 0.05) if lags is None else np.asarray(lags, dtype=float)
     frames = [
@@ -97,13 +100,16 @@ def check_audio_clock(
     ft = np.array([f[0] for f in frames])
     centre = np.mean(np.asarray(session.array, dtype=float)[:, :2], axis=0)
     firsts = [an.first for an in analyses if getattr(an, "first", None) is not None]
-    gaps = np.full((len(lags), len(firsts)), np.nan)
+    # frames come at the camera's rate: a slow camera's nearest frame lies further off
+    if len(ft) > 1:
+        frame_gap = max(frame_gap, 0.6 * float(np.median(np.diff(ft))))
+    raw = np.full((len(lags), len(firsts)), np.nan)
     for i, lag in enumerate(lags):
         for j, a in enumerate(firsts):
             k = int(np.argmin(np.abs(ft - (a.onset + lag))))
             if abs(ft[k] - (a.onset + lag)) <= frame_gap:
-                g = _bearing_gap(a.azimuth, frames[k][1], centre)
-                gaps[i, j] = g if g <= tolerance else np.nan
+                raw[i, j] = _bearing_gap(a.azimuth, frames[k][1], centre)
+    gaps = np.where(raw <= tolerance, raw, np.nan)
     used = np.sum(np.isfinite(gaps), axis=1)
     med = np.array(
         [
@@ -115,11 +121,15 @@ def check_audio_clock(
     best = int(np.argmin(med))
     if not np.isfinite(med[best]) or abs(lags[best]) < 0.1:
         return []
-    at0 = med[i0]
-    if np.isfinite(at0) and (med[best] > 0.5 * at0 or at0 - med[best] < np.deg2rad(1.5)):
+    # as recorded, the events must have frames to be compared with: without them
+    # the recording says nothing against its clock
+    if np.sum(np.isfinite(raw[i0])) < min_events:
+        return []
+    at0 = float(np.nanmedian(raw[i0]))
+    if med[best] > 0.5 * at0 or at0 - med[best] < np.deg2rad(1.5):
         return []
     name = getattr(session, "source", "session")
-    shown = f"{np.rad2deg(at0):.1f} deg" if np.isfinite(at0) else "none matched"
+    shown = f"{np.rad2deg(at0):.1f} deg"
     return [
         Finding(
             "clock-mismatch",

@@ -5,6 +5,7 @@ from __future__ import annotations
 import sys
 
 from nlosloc.errors import NlosError
+from nlosloc.io.files import atomic_text, atomic_write, refuse_overwriting
 
 
 def localize_config(args):
@@ -36,7 +37,8 @@ def cmd_localize(args) -> int:
     if args.print_config:
         print(cfg.to_toml(), end="")
         return 0
-    session = read_session(args.session)
+    session = read_session(args.session, _limits(args))
+    refuse_overwriting([args.out, args.belief], session.files)
     calib = None
     if args.calibration is not None:
         from nlosloc.likelihood.calibration import Calibration
@@ -62,14 +64,14 @@ def cmd_localize(args) -> int:
         for e in res.events:
             assert e.posterior is not None  # kept: --belief turns keep_beliefs on
             posteriors.append(e.posterior)
-        np.savez_compressed(
-            args.belief,
-            xs=res.grid.xs,
-            ys=res.grid.ys,
-            final=res.final_belief,
-            t=np.array([e.t for e in res.events]),
-            posteriors=np.stack(posteriors) if res.events else np.zeros(0),
-        )
+        arrays = {
+            "xs": res.grid.xs,
+            "ys": res.grid.ys,
+            "final": res.final_belief,
+            "t": np.array([e.t for e in res.events]),
+            "posteriors": np.stack(posteriors) if res.events else np.zeros(0),
+        }
+        atomic_write(args.belief, lambda p: _savez(p, arrays))
         print(f"wrote {args.belief}")
     if args.plot is not None:
         from nlosloc.viz import save_localization_figures
@@ -84,6 +86,21 @@ def cmd_localize(args) -> int:
         print(f"nlosloc: error: --strict: {warned} warnings (see above)", file=sys.stderr)
         return 2
     return 0
+
+
+def _savez(path, arrays: dict) -> None:
+    """``np.savez_compressed`` to exactly ``path`` (it appends ``.npz`` to a bare name)."""
+    import numpy as np
+
+    with open(path, "wb") as fh:
+        np.savez_compressed(fh, **arrays)
+
+
+def _limits(args):
+    """The reader's limits: the defaults, the speed of sound's span widened by ``--force``."""
+    from nlosloc.io import ReadLimits
+
+    return ReadLimits(speed_of_sound=(1.0, 1e5)) if getattr(args, "force", False) else None
 
 
 def _warn(res) -> int:
@@ -110,14 +127,17 @@ def cmd_evaluate(args) -> int:
     from rich.table import Table
 
     from nlosloc.evaluate import errors_against_truth, read_result, summary
-    from nlosloc.io import read_session
+    from nlosloc.io import read_session, read_truth
 
     if not args.window > 0:
         raise NlosError(f"--window: expected a time > 0 s, got {args.window:g}")
     estimates = read_result(args.result)
     session = read_session(args.session)
-    if session.truth is None:
-        raise NlosError(f"{args.session}/truth.csv: no truth to evaluate against")
+    refuse_overwriting([args.json], [*session.files, args.result])
+    truth_file = args.session / "truth.csv"
+    if not truth_file.is_file():
+        raise NlosError(f"{truth_file}: no truth to evaluate against")
+    session.truth = read_truth(truth_file)  # strictly: evaluation needs it whole
     errors = errors_against_truth(estimates, session.truth, args.window)
     table = Table(title=f"{args.result} against {args.session}/truth.csv")
     for col in ("event", "t (s)", "kind", "status", "x (m)", "y (m)", "error (m)"):
@@ -145,7 +165,7 @@ def cmd_evaluate(args) -> int:
     if args.json is not None:
         rows = [None if err != err else err for err in errors]
         ok_rows = [e.status == "ok" for e in estimates]
-        args.json.write_text(json.dumps({"errors": rows, "ok": ok_rows, "summary": s}, indent=2))
+        atomic_text(args.json, json.dumps({"errors": rows, "ok": ok_rows, "summary": s}, indent=2))
         console.print(f"wrote {args.json}")
     return 0
 
@@ -163,6 +183,7 @@ def cmd_inspect(args) -> int:
     from nlosloc.observe import observe_session
 
     session = read_session(args.session)
+    refuse_overwriting([args.json], session.files)
     console = Console(width=max(Console().width, 120))
     with Progress(console=console, transient=True) as bar:
         task = bar.add_task("inspecting events", total=None)
@@ -223,7 +244,7 @@ def cmd_inspect(args) -> int:
         )
     console.print(table)
     if args.json:
-        args.json.write_text(json.dumps({"session": str(args.session), "events": rows}, indent=2))
+        atomic_text(args.json, json.dumps({"session": str(args.session), "events": rows}, indent=2))
         console.print(f"wrote {args.json}")
     if args.out:
         from nlosloc.viz import save_inspection_figure

@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 from nlosloc.errors import NlosError
+from nlosloc.io.files import atomic_text
 
 
 def cmd_bench(args) -> int:
@@ -97,9 +98,9 @@ def cmd_bench(args) -> int:
         for p in plot_suites(suites_res["results"], suites_res["summary"], args.plots):
             console.print(f"wrote {p}")
     if args.markdown:
-        args.markdown.write_text("\n".join(md))
+        atomic_text(args.markdown, "\n".join(md))
         console.print(f"wrote {args.markdown}")
     if args.json:
-        args.json.write_text(json.dumps(results, indent=2, default=str))
+        atomic_text(args.json, json.dumps(results, indent=2, default=str))
         console.print(f"wrote {args.json}")
     return 0

@@ -54,6 +54,12 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", required=True, type=Path, help="session folder to write")
     s.add_argument("--plot", action="store_true", help="also draw scene.png (scene and signals)")
     s.add_argument("--seed", type=int, default=None, help="override the scene's random seed")
+    s.add_argument(
+        "--force",
+        action="store_true",
+        help="replace the session folder --out if it holds one (the whole folder, stale "
+        "results included); without it a non-empty --out is refused",
+    )
 
     d = sub.add_parser(
         "demo",
@@ -105,6 +111,11 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="exit 2 on any warning (an event not ok, a session check's finding); the result "
         "is written first",
+    )
+    lo.add_argument(
+        "--force",
+        action="store_true",
+        help="accept a speed of sound outside 300-400 m/s",
     )
     lo.add_argument("--belief", type=Path, default=None, help="save the belief grids (.npz)")
     lo.add_argument("--plot", type=Path, default=None, help="folder for the figures")

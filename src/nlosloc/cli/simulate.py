@@ -16,21 +16,31 @@ def cmd_scenes(args) -> int:
     return 0
 
 
-def simulate_to(scene_spec: str, out: Path, plot: bool, seed=None, quiet=False):
-    """Simulate ``scene_spec`` into the session folder ``out`` (and ``scene.png``)."""
+def simulate_to(
+    scene_spec: str, out: Path, plot: bool, seed=None, quiet=False, force: bool = False
+):
+    """Simulate ``scene_spec`` into the session folder ``out`` (and ``scene.png``).
+
+    ``out`` must be missing or empty, or (with ``force``) a session folder,
+    which is replaced whole (:func:`nlosloc.io.write_session`).
+    """
     import dataclasses
 
     from nlosloc.bench.catalog import resolve_scene
     from nlosloc.io import write_session
+    from nlosloc.io.files import check_replaceable
+    from nlosloc.io.write import is_session_folder
     from nlosloc.sim.simulate import simulate, truth_paths_jsonl
 
+    check_replaceable(out, is_session_folder, force)  # before the work
     scene = resolve_scene(scene_spec)
     if seed is not None:
         if seed < 0:
             raise NlosError(f"--seed: expected a non-negative integer, got {seed}")
         scene = dataclasses.replace(scene, seed=seed)
     sim = simulate(scene)
-    write_session(sim.session, out, extra_files={"truth_paths.jsonl": truth_paths_jsonl(sim)})
+    paths = {"truth_paths.jsonl": truth_paths_jsonl(sim)}
+    write_session(sim.session, out, extra_files=paths, force=force)
     fig = None
     if plot:
         from nlosloc.viz import save_simulation_figure
@@ -48,7 +58,7 @@ def simulate_to(scene_spec: str, out: Path, plot: bool, seed=None, quiet=False):
 
 def cmd_simulate(args) -> int:
     """``nlosloc simulate SCENE --out DIR``."""
-    simulate_to(args.scene, args.out, args.plot, args.seed)
+    simulate_to(args.scene, args.out, args.plot, args.seed, force=args.force)
     return 0
 
 
@@ -85,7 +95,7 @@ def cmd_demo(args) -> int:
     finals: dict[str, list[float]] = {"physics": [], "paper": []}
     for k in track(positions, description="simulating and localizing", console=console):
         out = args.out / f"chamber-{k}"
-        sim = simulate_to(f"chamber:{k}", out, plot=True, quiet=True)
+        sim = simulate_to(f"chamber:{k}", out, plot=True, quiet=True, force=True)
         world = sim.scene.world()
         main_edge = min(world.edges, key=lambda e: np.hypot(*(e.apex - np.array([2.0, 0.5]))))
         rec = sim.events[0]

@@ -67,6 +67,7 @@ from numpy.polynomial import polynomial as npoly
 
 from nlosloc import __version__
 from nlosloc.errors import NlosError
+from nlosloc.io.files import atomic_text
 from nlosloc.sim.propagation.btm import WedgeGeometry
 
 __all__ = [
@@ -432,7 +433,7 @@ class Calibration:
         path = Path(path)
         text = json.dumps(self.to_dict(), indent=2, allow_nan=False) + "\n"
         try:
-            path.write_text(text)
+            atomic_text(path, text)
         except OSError as e:
             raise CalibrationError(f"{path}: cannot write calibration file: {e.strerror}") from e
         return path

@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from nlosloc.io.files import atomic_write
 from nlosloc.sim.propagation.btm import WedgeGeometry, btm_transfer_function
 
 
@@ -76,7 +77,7 @@ def build_tables(path=None, c: float = 343.0, step_deg: float = 5.0, progress=No
         arrays[_key(w, t)] = compute_table(w, t, c).astype(np.float32)
         if progress:
             progress(done, len(jobs))
-    np.savez_compressed(path, **arrays)
+    atomic_write(path, lambda p: np.savez_compressed(p, **arrays))
     return path
 
 

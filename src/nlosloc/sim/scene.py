@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from nlosloc.arrays import preset, preset_names
-from nlosloc.configfile import read_toml
+from nlosloc.configfile import read_toml, shown
 from nlosloc.errors import SceneError
 from nlosloc.sim.channels import ChannelConfig
 from nlosloc.sim.geometry import offset_polyline
@@ -290,7 +290,7 @@ class _Table:
         try:
             v = float(v)
         except OverflowError:
-            self.fail(k, f"expected a finite number, got {v}")
+            self.fail(k, "expected a finite number, got an integer too large for a float")
         if not np.isfinite(v):
             self.fail(k, f"expected a finite number, got {v}")
         if lo is not None and (v < lo or (lo_open and v == lo)):
@@ -304,9 +304,9 @@ class _Table:
         if k in self.data and (isinstance(v, bool) or not isinstance(v, int)):
             self.fail(k, f"expected an integer, got {v!r}")
         if v is not None and lo is not None and v < lo:
-            self.fail(k, f"expected >= {lo}, got {v}")
+            self.fail(k, f"expected >= {lo}, got {shown(v)}")
         if v is not None and hi is not None and v > hi:
-            self.fail(k, f"expected <= {hi}, got {v}")
+            self.fail(k, f"expected <= {hi}, got {shown(v)}")
         return v
 
     def boolean(self, k, default):
@@ -323,18 +323,26 @@ class _Table:
             self.fail(k, f"expected one of {', '.join(choices)}, got {v!r}")
         return v
 
-    def array(self, k, width, default=None, *, required=False, min_rows=1):
+    def array(
+        self, k, width, default=None, *, required=False, min_rows=1, bound=1e4, max_rows=10_000
+    ):
+        """A ``(rows, width)`` array (or ``(rows,)`` without ``width``) of finite numbers.
+
+        Every value's magnitude is at most ``bound`` (metres, seconds) and there
+        are ``min_rows`` to ``max_rows`` rows.
+        """
         if k not in self.data:
             if required:
                 self.fail(k, "missing required key")
             return default
         v = self.data[k]
+        shown = repr(v)[:60]
         try:
             arr = np.asarray(v, dtype=float)
         except (TypeError, ValueError, OverflowError):
             if width is None:
-                self.fail(k, f"expected a list of numbers, got {v!r}")
-            self.fail(k, f"expected a list of [{', '.join('v' * width)}] numbers, got {v!r}")
+                self.fail(k, f"expected a list of numbers, got {shown}")
+            self.fail(k, f"expected a list of [{', '.join('v' * width)}] numbers, got {shown}")
         if width is None:
             arr = arr.reshape(-1)
             if arr.ndim != 1:
@@ -343,10 +351,12 @@ class _Table:
             arr = arr[None, :]
         if width is not None and (arr.ndim != 2 or arr.shape[1] != width):
             self.fail(k, f"expected a list of {width}-element lists, got shape {arr.shape}")
-        if len(arr) < min_rows:
-            self.fail(k, f"expected at least {min_rows} entries, got {len(arr)}")
+        if not min_rows <= len(arr) <= max_rows:
+            self.fail(k, f"expected {min_rows} to {max_rows} entries, got {len(arr)}")
         if not np.all(np.isfinite(arr)):
             self.fail(k, "expected finite numbers")
+        if np.any(np.abs(arr) > bound):
+            self.fail(k, f"expected numbers in [-{bound:g}, {bound:g}]")
         return arr
 
 
@@ -431,7 +441,7 @@ def scene_from_dict(data: dict, file: str, base_dir: Path | None = None, positio
     )
     render = RenderConfig(
         oversample=prop.integer("oversample", 8, lo=1, hi=64),
-        diffraction_duration=prop.number("diffraction_duration", 0.01, lo=0, lo_open=True),
+        diffraction_duration=prop.number("diffraction_duration", 0.01, lo=0, lo_open=True, hi=1.0),
     )
     array = _array(root.sub("array"))
     camera = _camera(root.sub("camera"))
@@ -441,15 +451,22 @@ def scene_from_dict(data: dict, file: str, base_dir: Path | None = None, positio
         position_noise=sl.number("position_noise", 0.0, lo=0),
         yaw_noise=np.deg2rad(sl.number("yaw_noise_deg", 0.0, lo=0)),
         drift=sl.number("drift", 0.0, lo=0),
-        rate=sl.number("rate", 30.0, lo=0, lo_open=True),
+        rate=sl.number("rate", 30.0, lo=0, lo_open=True, hi=1000.0),
     )
     source = _source(root.sub("source"), base_dir)
     positions, events, event_keys = _events(root, position)
     noise = root.sub("noise").number("rms", 0.0, lo=0)
     last = max(e.t for e in events)
-    duration = sim.number("duration", last + 0.5, lo=0, lo_open=True)
+    duration = sim.number("duration", last + 0.5, lo=0, lo_open=True, hi=600.0)
     if duration <= last:
         sim.fail("duration", f"expected longer than the last event at {last:g} s, got {duration:g}")
+    samples = duration * fs * len(array)
+    if samples > 3e8:  # the simulator renders the whole recording in memory (8 bytes a sample)
+        sim.fail(
+            "duration",
+            f"{duration:g} s at {fs:g} Hz on {len(array)} microphones is {samples:.3g} samples; "
+            "expected at most 3e8",
+        )
 
     scene = Scene(
         name=root.string("name", Path(file).stem),
@@ -553,11 +570,11 @@ def _camera(t: _Table) -> CameraConfig:
     return CameraConfig(
         fov=np.deg2rad(t.number("fov_deg", 87.0, lo=1.0, hi=360.0)),
         yaw=np.deg2rad(t.number("yaw_deg", 0.0)),
-        max_range=t.number("max_range", 6.0, lo=0, lo_open=True),
+        max_range=t.number("max_range", 6.0, lo=0, lo_open=True, hi=100.0),
         p_detect=t.number("p_detect", 0.9, lo=0, hi=1),
         range_noise=t.number("range_noise", 0.01, lo=0),
         detection_noise=t.number("detection_noise", 0.05, lo=0),
-        rate=t.number("rate", 10.0, lo=0, lo_open=True),
+        rate=t.number("rate", 10.0, lo=0, lo_open=True, hi=120.0),
         angle_increment=np.deg2rad(t.number("angle_increment_deg", 0.5, lo=0.01, hi=10.0)),
     )
 
@@ -634,6 +651,8 @@ def _events(root: _Table, position):
     else:
         if not isinstance(raw, list):
             root.fail("events", "expected an array of tables [[events]]")
+        if len(raw) > 10_000:
+            root.fail("events", f"expected at most 10000 events, got {len(raw)}")
         for i, e in enumerate(raw):
             et = _Table(e if isinstance(e, dict) else {}, root.file, f"events[{i}].")
             ti = et.number("t", required=True, lo=0)

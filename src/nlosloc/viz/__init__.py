@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from nlosloc.io.files import atomic_write
+
 _KIND_STYLE = {
     "direct": ("tab:green", "-"),
     "reflection": ("tab:blue", "-"),
@@ -168,7 +170,7 @@ def save_simulation_figure(sim, path, event: int = 0):
     plot_scene(sim, ax=a1, event=event)
     plot_signals(sim, ax=a2, event=event)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    atomic_write(path, lambda p: fig.savefig(p, dpi=110))
     plt.close(fig)
     return path
 
@@ -340,7 +342,7 @@ def save_inspection_figure(session, obs, path, truth=None):
     axes[1].set_xlim(-2, None)
     plot_observation(obs, ax=axes[2], truth=truth)
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    atomic_write(path, lambda p: fig.savefig(p, dpi=100))
     plt.close(fig)
     return path
 
@@ -505,7 +507,7 @@ def _save(fig, path, dpi: int = 90):
     import matplotlib.pyplot as plt
 
     fig.tight_layout()
-    fig.savefig(path, dpi=dpi)
+    atomic_write(path, lambda p: fig.savefig(p, dpi=dpi))
     plt.close(fig)
     return path
 

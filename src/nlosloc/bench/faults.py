@@ -1,0 +1,220 @@
+"""The fault cases of issue 15: valid sessions with real-world faults, and what each costs.
+
+Each case applies one fault to a simulated session (a built-in scene) and
+localizes it with the shipped defaults. An event is *harmed* when its error
+exceeds the fault-free error by more than ``tolerance`` (0.5 m); a harmed event
+is *flagged* when its verdict is not ``ok``. A case is ``silent`` when some
+harmed event is called ``ok``: the one outcome the issue forbids. Input faults
+that lose data (a truncated file) count as flagged when a warning says so.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+from collections.abc import Callable
+
+import numpy as np
+
+from nlosloc.evaluate import errors_against_truth
+from nlosloc.io import Session
+from nlosloc.localizer import localize
+
+
+@dataclasses.dataclass(frozen=True)
+class Fault:
+    """A fault: its name, what it does, and the function that applies it.
+
+    ``apply(session, rng, other)`` returns the faulty copy; ``other`` is a
+    second session of the same scene with the target elsewhere (for the
+    second-source fault).
+    """
+
+    name: str
+    what: str
+    apply: Callable
+
+
+def _audio(fn):
+    def apply(s: Session, rng, other):
+        s = copy.deepcopy(s)
+        s.audio = fn(np.asarray(s.audio, dtype=np.float32), rng, s, other).astype(np.float32)
+        return s
+
+    return apply
+
+
+def _array_noise(sigma: float):
+    def apply(s: Session, rng, other):
+        s = copy.deepcopy(s)
+        s.array = s.array + rng.normal(0.0, sigma, s.array.shape) * np.array([1.0, 1.0, 0.0])
+        return s
+
+    return apply
+
+
+def _false_detection(s: Session, rng, other):
+    """Every frame with a verdict sees a target 2 m ahead of the robot that is not there."""
+    s = copy.deepcopy(s)
+    for sc in s.scans:
+        if sc.detections is not None:
+            sc.detections = np.vstack([sc.detections, [[2.0, rng.uniform(-0.5, 0.5)]]])
+    return s
+
+
+def _pose_noise(s: Session, rng, other):
+    s = copy.deepcopy(s)
+    p = s.poses.copy()
+    p[:, 1:3] += rng.normal(0.0, 0.02, (len(p), 2))
+    p[:, 3] += rng.normal(0.0, np.deg2rad(1.0), len(p))
+    s.poses = p
+    return s
+
+
+def _truncate(s: Session, rng, other):
+    s = copy.deepcopy(s)
+    s.audio = s.audio[: int(0.7 * len(s.audio))]
+    s.warnings = [("audio-truncated", "the last 30 % of the recording is missing")]
+    return s
+
+
+def _snr(db: float):
+    def fn(a, rng, s, other):
+        sig = float(np.max(np.abs(a)))
+        return a + rng.normal(0.0, sig * 10 ** (-db / 20), a.shape)
+
+    return fn
+
+
+def _second_source(a, rng, s, other):
+    """The same clicks from a second target elsewhere, 0.4 ms later (sounding together)."""
+    n = min(len(a), len(other.audio))
+    out = a.copy()
+    k = int(4e-4 * s.sample_rate)
+    out[k:n] += other.audio[: n - k]
+    return out
+
+
+FAULTS = (
+    Fault("dc-0.02", "a DC offset of 0.02 on every channel", _audio(lambda a, *_: a + 0.02)),
+    Fault("dc-0.05", "a DC offset of 0.05 on every channel", _audio(lambda a, *_: a + 0.05)),
+    Fault("channels-reversed", "channel order reversed", _audio(lambda a, *_: a[:, ::-1])),
+    Fault("mics-3mm", "microphone positions off by N(0, 3 mm)", _array_noise(0.003)),
+    Fault("mics-1cm", "microphone positions off by N(0, 1 cm)", _array_noise(0.01)),
+    Fault("snr-10", "white noise at 10 dB below the peak", _audio(_snr(10.0))),
+    Fault("poses-noisy", "SLAM poses off by N(0, 2 cm), N(0, 1 deg)", _pose_noise),
+    Fault("false-detection", "a false camera detection in every frame", _false_detection),
+    Fault("second-source", "a second target clicking at once", _audio(_second_source)),
+    Fault("truncated", "the last 30 % of the audio lost", _truncate),
+)
+
+
+def run_fault(fault: Fault, session, other, base_err, seed: int, tolerance: float) -> dict:
+    """One fault on one session: the errors, the statuses, and the case's outcome."""
+    rng = np.random.default_rng(seed)
+    assert session.truth is not None  # a simulated session has its truth
+    bad = fault.apply(session, rng, other)
+    res = localize(bad)
+    err = errors_against_truth(res.events, session.truth)
+    status = [e.verdict.status if e.verdict is not None else "ok" for e in res.events]
+    warned = [f.code for f in res.findings]
+    # each event against the fault-free error of the event nearest in time
+    ref = np.array(base_err["errors"])
+    tb = np.array(base_err["t"])
+    harmed = []
+    for e, er in zip(res.events, err, strict=True):
+        k = int(np.argmin(np.abs(tb - e.t))) if len(tb) else -1
+        harmed.append(bool(k < 0 or not np.isfinite(er) or er > ref[k] + tolerance))
+    lost = len(res.events) < len(base_err["errors"])
+    silent = any(h and s == "ok" for h, s in zip(harmed, status, strict=True)) or (
+        lost and not warned
+    )
+    flagged = any(s != "ok" for s in status) or bool(warned)
+    return {
+        "fault": fault.name,
+        "errors": [float(x) for x in err],
+        "status": status,
+        "warnings": warned,
+        "harmed": harmed,
+        "outcome": "silent" if silent else ("flagged" if flagged else "harmless"),
+    }
+
+
+def bench_faults(
+    scenes=("chamber:6", "corridor", "los"), faults=FAULTS, tolerance: float = 0.5, progress=None
+) -> dict:
+    """Every fault on every scene: the table of errors and outcomes.
+
+    Returns
+    -------
+    dict
+        ``rows`` (one per scene and fault), ``base`` (fault-free errors per
+        scene), ``counts`` (outcomes), ``tolerance``.
+    """
+    from nlosloc.bench.catalog import resolve_scene
+    from nlosloc.sim.simulate import simulate
+
+    rows, base = [], {}
+    total = len(scenes) * (len(faults) + 1)
+    done = 0
+    for spec in scenes:
+        scene = resolve_scene(spec)
+        sim = simulate(scene)
+        shift = np.array([0.6, -0.6, 0.0])  # the second target, 0.85 m from the first
+        moved = dataclasses.replace(
+            scene,
+            events=[dataclasses.replace(e, position=e.position + shift) for e in scene.events],
+        )
+        other = simulate(moved).session
+        res = localize(sim.session)
+        assert sim.session.truth is not None  # a simulated session has its truth
+        base[spec] = {
+            "errors": [float(x) for x in errors_against_truth(res.events, sim.session.truth)],
+            "t": [float(e.t) for e in res.events],
+            "status": [e.verdict.status if e.verdict else "ok" for e in res.events],
+        }
+        done += 1
+        if progress:
+            progress(done, total)
+        for i, fault in enumerate(faults):
+            r = run_fault(fault, sim.session, other, base[spec], seed=i, tolerance=tolerance)
+            rows.append({"scene": spec, "what": fault.what, **r})
+            done += 1
+            if progress:
+                progress(done, total)
+    counts = {k: sum(r["outcome"] == k for r in rows) for k in ("harmless", "flagged", "silent")}
+    return {"rows": rows, "base": base, "counts": counts, "tolerance": tolerance}
+
+
+def fault_tables(res: dict) -> list:
+    """``(title, columns, rows)`` of :func:`bench_faults`."""
+    cols = (
+        "scene",
+        "fault",
+        "fault-free (m)",
+        "with the fault (m)",
+        "status",
+        "warnings",
+        "outcome",
+    )
+    out = []
+    for r in res["rows"]:
+        b = res["base"][r["scene"]]["errors"]
+        out.append(
+            (
+                r["scene"],
+                r["fault"],
+                " / ".join(f"{x:.2f}" for x in b),
+                " / ".join(f"{x:.2f}" for x in r["errors"]) or "-",
+                " ".join(s[0] for s in r["status"]) or "-",
+                ", ".join(sorted(set(r["warnings"]))) or "-",
+                r["outcome"],
+            )
+        )
+    c = res["counts"]
+    title = (
+        f"faults (issue 15): an event more than {res['tolerance']:g} m worse than without the "
+        f"fault must not be ok; {c['harmless']} harmless, {c['flagged']} flagged, "
+        f"{c['silent']} silent"
+    )
+    return [(title, cols, out)]
