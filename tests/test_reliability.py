@@ -577,3 +577,32 @@ def test_a_40_m_walk_keeps_the_target_on_the_grid(tmp_path):
     last = res["events"][-1]
     assert math.hypot(last["x"] - truth[-1, 1], last["y"] - truth[-1, 2]) < 0.3
     assert res["config"]["max_extent"] == 24.0
+
+
+# ---------------------------------------------------------------------------
+# the fault cases (nlosloc bench --only faults)
+
+
+@pytest.mark.slow
+def test_faults_on_the_chamber_are_harmless_or_flagged():
+    from nlosloc.bench.faults import FAULTS, bench_faults, fault_tables
+
+    chosen = [f for f in FAULTS if f.name in ("dc-0.05", "channels-reversed", "truncated")]
+    res = bench_faults(scenes=("chamber:6",), faults=chosen)
+    got = {r["fault"]: r for r in res["rows"]}
+    assert got["dc-0.05"]["outcome"] == "harmless"
+    np.testing.assert_allclose(
+        got["dc-0.05"]["errors"], res["base"]["chamber:6"]["errors"], atol=0.01
+    )
+    # a reversed ring is a mirrored array: >1 m off, and no event of it is called ok
+    rev = got["channels-reversed"]
+    assert min(rev["errors"]) > 1.0
+    assert rev["outcome"] == "flagged"
+    assert "ok" not in rev["status"]
+    # the last click lost with the file's end, and said
+    assert len(got["truncated"]["errors"]) == len(base) - 1
+    assert got["truncated"]["warnings"] == ["audio-truncated"]
+    assert got["truncated"]["outcome"] == "flagged"
+    title, cols, rows = fault_tables(res)[0]
+    assert "0 silent" in title
+    assert len(rows) == 3

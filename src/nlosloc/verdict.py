@@ -168,6 +168,16 @@ def event_reasons(
             )
         elif not obs.edges:
             out.append(Reason("no-edge", "no occluding edge perceived"))
+        elif obs.kind != "los":
+            # a wall in view and edges perceived, yet the first arrival is tied to none: it
+            # came by no path the map shows (a mirrored array, a second source, a map error)
+            out.append(
+                Reason(
+                    "untied-first",
+                    f"the first arrival ({np.rad2deg(first.azimuth_map):.0f} deg) meets a wall "
+                    f"in view {hit:.1f} m off and passes no perceived edge",
+                )
+            )
     if obs.seen and an.published_nlos_test():
         out.append(
             Reason(

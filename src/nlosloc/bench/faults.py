@@ -3,9 +3,11 @@
 Each case applies one fault to a simulated session (a built-in scene) and
 localizes it with the shipped defaults. An event is *harmed* when its error
 exceeds the fault-free error by more than ``tolerance`` (0.5 m); a harmed event
-is *flagged* when its verdict is not ``ok``. A case is ``silent`` when some
-harmed event is called ``ok``: the one outcome the issue forbids. Input faults
-that lose data (a truncated file) count as flagged when a warning says so.
+is *flagged* when its verdict is not ``ok``. A case is ``harmless`` when no
+event is harmed, ``flagged`` when every harmed event is flagged, and ``silent``
+when some harmed event is called ``ok``: the one outcome the issue forbids. An
+event lost (a truncated file, a click drowned in noise) is flagged when a
+warning says so.
 """
 
 from __future__ import annotations
@@ -78,10 +80,16 @@ def _truncate(s: Session, rng, other):
     return s
 
 
-def _snr(db: float):
+def _louder_noise(db: float):
+    """White noise that raises the recording's own noise floor by ``db`` dB.
+
+    The floor is the median absolute deviation of the recording (a few clicks
+    barely move it) over 0.6745, the Gaussian's.
+    """
+
     def fn(a, rng, s, other):
-        sig = float(np.max(np.abs(a)))
-        return a + rng.normal(0.0, sig * 10 ** (-db / 20), a.shape)
+        floor = float(np.median(np.abs(a - np.median(a, axis=0)))) / 0.6745
+        return a + rng.normal(0.0, floor * np.sqrt(10 ** (db / 10) - 1), a.shape)
 
     return fn
 
@@ -101,7 +109,7 @@ FAULTS = (
     Fault("channels-reversed", "channel order reversed", _audio(lambda a, *_: a[:, ::-1])),
     Fault("mics-3mm", "microphone positions off by N(0, 3 mm)", _array_noise(0.003)),
     Fault("mics-1cm", "microphone positions off by N(0, 1 cm)", _array_noise(0.01)),
-    Fault("snr-10", "white noise at 10 dB below the peak", _audio(_snr(10.0))),
+    Fault("noise+20dB", "the microphones' noise 20 dB higher", _audio(_louder_noise(20.0))),
     Fault("poses-noisy", "SLAM poses off by N(0, 2 cm), N(0, 1 deg)", _pose_noise),
     Fault("false-detection", "a false camera detection in every frame", _false_detection),
     Fault("second-source", "a second target clicking at once", _audio(_second_source)),
@@ -126,17 +134,19 @@ def run_fault(fault: Fault, session, other, base_err, seed: int, tolerance: floa
         k = int(np.argmin(np.abs(tb - e.t))) if len(tb) else -1
         harmed.append(bool(k < 0 or not np.isfinite(er) or er > ref[k] + tolerance))
     lost = len(res.events) < len(base_err["errors"])
-    silent = any(h and s == "ok" for h, s in zip(harmed, status, strict=True)) or (
-        lost and not warned
-    )
-    flagged = any(s != "ok" for s in status) or bool(warned)
+    if any(h and s == "ok" for h, s in zip(harmed, status, strict=True)) or (lost and not warned):
+        outcome = "silent"
+    elif any(harmed) or lost:
+        outcome = "flagged"  # every harmed event is not ok, every lost one said
+    else:
+        outcome = "harmless"
     return {
         "fault": fault.name,
         "errors": [float(x) for x in err],
         "status": status,
         "warnings": warned,
         "harmed": harmed,
-        "outcome": "silent" if silent else ("flagged" if flagged else "harmless"),
+        "outcome": outcome,
     }
 
 

@@ -21,7 +21,7 @@ def cmd_bench(args) -> int:
     from nlosloc.bench.report import markdown_table, plot_suites
     from nlosloc.bench.suites import suite_names
 
-    parts_all = ("suites", "speed", "crosscheck", "simulate", "frontend", "doa")
+    parts_all = ("suites", "speed", "crosscheck", "simulate", "frontend", "doa", "faults")
     if args.repeat < 1:
         raise NlosError(f"--repeat: expected a positive integer, got {args.repeat}")
     if args.jobs < 1:
@@ -76,17 +76,25 @@ def cmd_bench(args) -> int:
                 r = bench.bench_simulate(args.scene, repeat=args.repeat, progress=tick)
             elif part == "frontend":
                 r = bench.bench_frontend(progress=tick)
+            elif part == "faults":
+                from nlosloc.bench.faults import bench_faults
+
+                r = bench_faults(progress=tick)
             else:
                 r = bench.bench_doa(progress=tick)
         results[part] = r
         for line in r.get("skipped", []) if isinstance(r, dict) else []:
             console.print(line)
             md += [f"_{line}_", ""]
-        made = (
-            benchrun.tables(part, r)
-            if part in ("suites", "speed", "crosscheck")
-            else (bench.tables(part, r))
-        )
+        if part == "faults":
+            from nlosloc.bench.faults import fault_tables
+
+            assert isinstance(r, dict)
+            made = fault_tables(r)
+        elif part in ("suites", "speed", "crosscheck"):
+            made = benchrun.tables(part, r)
+        else:
+            made = bench.tables(part, r)
         md += [f"## {part}", ""]
         for title, cols, rows in made:
             if not rows:

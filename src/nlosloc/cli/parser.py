@@ -207,6 +207,9 @@ def build_parser() -> argparse.ArgumentParser:
         "peak memory. crosscheck: our image sources against pyroomacoustics' ISM. simulate: "
         "the simulator's time. frontend: direction and onset errors of the first two arrivals "
         "at the scene's SNR, 20 dB and 10 dB. doa: direction finders on the same windows. "
+        "faults: real-world faults (DC offsets, channel order, microphone positions, noise, "
+        "SLAM errors, false detections, a second source, a truncated file) and whether an "
+        "event they make worse is still called ok. "
         "For the speed targets, run on one core: taskset -c 0 nlosloc bench ...",
         epilog="examples:\n  nlosloc bench --json bench.json --markdown bench.md --plots figs\n"
         "  nlosloc bench --only suites --suites chamber,rooms --jobs 2\n"
@@ -216,9 +219,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     b.add_argument(
         "--only",
-        default="suites,speed,crosscheck,simulate,frontend,doa",
+        default="suites,speed,crosscheck,simulate,frontend,doa,faults",
         help="comma-separated parts (default: all): suites, speed, crosscheck, simulate, "
-        "frontend, doa",
+        "frontend, doa, faults",
     )
     b.add_argument(
         "--suites",
