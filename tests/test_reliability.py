@@ -591,9 +591,8 @@ def test_faults_on_the_chamber_are_harmless_or_flagged():
     res = bench_faults(scenes=("chamber:6",), faults=chosen)
     got = {r["fault"]: r for r in res["rows"]}
     assert got["dc-0.05"]["outcome"] == "harmless"
-    np.testing.assert_allclose(
-        got["dc-0.05"]["errors"], res["base"]["chamber:6"]["errors"], atol=0.01
-    )
+    base = res["base"]["chamber:6"]["errors"]
+    np.testing.assert_allclose(got["dc-0.05"]["errors"], base, atol=0.01)
     # a reversed ring is a mirrored array: >1 m off, and no event of it is called ok
     rev = got["channels-reversed"]
     assert min(rev["errors"]) > 1.0
