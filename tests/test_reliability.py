@@ -474,8 +474,9 @@ FULLWAVE = Path(__file__).resolve().parents[2] / "shared" / "fullwave" / "sessio
 def test_fullwave_sessions_through_every_command(tmp_path, name):
     s = FULLWAVE / name
     out = tmp_path / "r.json"
+    figures = ["--plot", str(tmp_path / "figs"), "--belief", str(tmp_path / "b.npz")]
     for argv in (
-        ["localize", str(s), "--out", str(out)],
+        ["localize", str(s), "--out", str(out), *(figures if name == "pillar-3" else [])],
         ["evaluate", str(out), str(s), "--json", str(tmp_path / "e.json")],
         ["inspect", str(s), "--json", str(tmp_path / "i.json")],
     ):
@@ -483,6 +484,9 @@ def test_fullwave_sessions_through_every_command(tmp_path, name):
         assert rc == 0, (argv, err)
     res = json.loads(out.read_text())
     assert len(res["events"]) == 3
+    if name == "pillar-3":
+        assert len(list((tmp_path / "figs").glob("*.png"))) >= 3
+        assert len(np.load(tmp_path / "b.npz")["posteriors"]) == 3
     assert all(math.isfinite(e["x"]) and math.isfinite(e["y"]) for e in res["events"])
 
 

@@ -144,20 +144,32 @@ def _noise_segment(audio, fs, start, prev_stop, span, lookback):
     return audio[a:b]
 
 
-def remove_dc(audio: np.ndarray) -> np.ndarray:
+def remove_dc(audio: np.ndarray, sample: int = 20_000, significant: float = 0.1) -> np.ndarray:
     """The recording less each channel's median: the offset real ADCs and MEMS mics add.
+
+    The median and the noise's spread (the median absolute deviation over
+    0.6745, the Gaussian's) are taken on every k-th sample, at most ``sample``
+    of them; an offset under ``significant`` times the spread on every channel
+    changes nothing the front end measures and is left (no copy is made).
 
     Parameters
     ----------
     audio : (n_samples, n_channels) array
+    sample : int
+    significant : float
 
     Returns
     -------
     numpy.ndarray
-        Same shape; ``audio`` itself when no channel has an offset.
+        Same shape; ``audio`` itself when no channel has a significant offset.
     """
-    offset = np.median(audio, axis=0)
-    return audio if not np.any(offset) else audio - offset.astype(audio.dtype)
+    # channels as rows: a median along contiguous memory
+    sub = np.array(audio[:: max(len(audio) // sample, 1)].T, dtype=float, order="C")
+    offset = np.median(sub, axis=1)
+    spread = np.median(np.abs(sub - offset[:, None]), axis=1) / 0.6745
+    if not np.any(np.abs(offset) > significant * spread):
+        return audio
+    return audio - offset.astype(audio.dtype)
 
 
 def analyse_audio(

@@ -136,6 +136,6 @@ def check_audio_clock(
             f"{name}/audio: the first arrivals follow the camera's detections best with the "
             f"audio's times moved by {lags[best]:+.2f} s ({np.rad2deg(med[best]):.1f} deg apart "
             f"against {shown} as recorded, {int(used[best])} events): audio and scans on "
-            "different clocks?",
+            "different clocks, or detections not of the sound's source?",
         )
     ]
