@@ -483,7 +483,7 @@ def test_fullwave_sessions_through_every_command(tmp_path, name):
         rc, _, err = run_cli(argv, timeout=300)
         assert rc == 0, (argv, err)
     res = json.loads(out.read_text())
-    assert len(res["events"]) == 3
+    assert len(res["events"]) == len(read_session(s).truth)  # one estimate per click
     if name == "pillar-3":
         assert len(list((tmp_path / "figs").glob("*.png"))) >= 3
         assert len(np.load(tmp_path / "b.npz")["posteriors"]) == 3
