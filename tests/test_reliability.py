@@ -609,3 +609,38 @@ def test_faults_on_the_chamber_are_harmless_or_flagged():
     title, cols, rows = fault_tables(res)[0]
     assert "0 silent" in title
     assert len(rows) == 3
+
+
+@pytest.mark.slow
+def test_ctrl_c_stops_the_benchs_workers():
+    """Ctrl-C reaches the whole process group: the parent stops its workers and exits."""
+    import subprocess
+    import sys
+    import time
+
+    code = (
+        "import time, sys\n"
+        "from nlosloc.bench.parallel import run_map\n"
+        "try:\n"
+        "    run_map(time.sleep, [60, 60, 60], jobs=2)\n"
+        "except KeyboardInterrupt:\n"
+        "    sys.exit(130)\n"
+    )
+    p = subprocess.Popen(
+        [sys.executable, "-c", code],
+        start_new_session=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    time.sleep(6)  # the workers spawned and sleeping in their jobs
+    os.killpg(p.pid, signal.SIGINT)
+    t0 = time.monotonic()
+    try:
+        _, err = p.communicate(timeout=20)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+    assert p.returncode == 130, err
+    assert time.monotonic() - t0 < 10
+    assert "Traceback" not in err

@@ -27,6 +27,7 @@ from __future__ import annotations
 import multiprocessing
 import numbers
 import os
+import signal
 from collections.abc import Callable, Iterable
 from concurrent.futures import ProcessPoolExecutor, as_completed
 
@@ -150,7 +151,11 @@ def _run_processes(fn, items: list, jobs: int, progress) -> list:
             if progress is not None:
                 progress(done, len(items))
     except BaseException:
-        # Do not wait for the other running jobs. Drop the jobs that have not started.
+        # Do not wait for the other running jobs: stop them (a worker ignores Ctrl-C, see
+        # _init_worker, and the interpreter's exit would wait for it). Drop the jobs that
+        # have not started. The executor has no public way to stop a running job.
+        for proc in list((getattr(pool, "_processes", None) or {}).values()):
+            proc.terminate()
         pool.shutdown(wait=False, cancel_futures=True)
         raise
     pool.shutdown(wait=True)
@@ -158,7 +163,11 @@ def _run_processes(fn, items: list, jobs: int, progress) -> list:
 
 
 def _init_worker(threads: int) -> None:
-    """Limit a fresh worker to ``threads`` BLAS/OpenMP threads.
+    """Limit a fresh worker to ``threads`` BLAS/OpenMP threads; let it ignore Ctrl-C.
+
+    Ctrl-C reaches every process of the terminal's group; a worker that took it would
+    report a KeyboardInterrupt as its job's result and go on to the next job. The
+    parent stops the workers instead (:func:`_run_processes`).
 
     The environment variables cover libraries that load later. A library loads its
     thread pool once and reads them then. threadpoolctl covers the libraries that are
@@ -177,6 +186,7 @@ def _init_worker(threads: int) -> None:
     import threadpoolctl
 
     threadpoolctl.threadpool_limits(limits=threads)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _import_distributed():
