@@ -644,3 +644,30 @@ def test_ctrl_c_stops_the_benchs_workers():
     assert p.returncode == 130, err
     assert time.monotonic() - t0 < 10
     assert "Traceback" not in err
+
+
+def test_side_files_are_bounded_too(tmp_path):
+    """--config, --calibration and the result to evaluate: FIFOs and deep JSON are one line."""
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    deep = tmp_path / "deep.json"
+    deep.write_text("[" * 100_000 + "]" * 100_000)
+    out = str(tmp_path / "r.json")
+    cases = [
+        (["localize", str(VALID), "--out", out, "--config", str(fifo)], "no such config file"),
+        (
+            ["localize", str(VALID), "--out", out, "--method", "paper", "--calibration", str(fifo)],
+            "not a regular file",
+        ),
+        (
+            ["localize", str(VALID), "--out", out, "--method", "paper", "--calibration", str(deep)],
+            "not a JSON file",
+        ),
+        (["evaluate", str(fifo), str(VALID)], "no such result file"),
+        (["evaluate", str(deep), str(VALID)], "not JSON"),
+    ]
+    for argv, what in cases:
+        rc, _, err = run_cli(argv, timeout=20)
+        assert rc == 2, (argv, err)
+        assert err.count("\n") == 1, err
+        assert what in err, err

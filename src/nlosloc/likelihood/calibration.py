@@ -523,6 +523,8 @@ class Calibration:
             missing key, or a non-finite or ill-typed value.
         """
         path = Path(path)
+        if path.exists() and not path.is_file():  # a FIFO would block, a device never end
+            raise CalibrationError(f"{path}: cannot read calibration file: not a regular file")
         try:
             text = path.read_text()
         except OSError as e:
@@ -535,6 +537,8 @@ class Calibration:
             raise CalibrationError(
                 f"{path}: not a JSON file ({e.msg} at line {e.lineno}, column {e.colno})"
             ) from None
+        except (RecursionError, ValueError) as e:  # nested too deeply, a too long integer
+            raise CalibrationError(f"{path}: not a JSON file ({str(e)[:80]})") from None
         if not isinstance(data, dict):
             raise CalibrationError(
                 f"{path}: expected a JSON object at the top level, got {type(data).__name__}"
