@@ -671,3 +671,105 @@ def test_side_files_are_bounded_too(tmp_path):
         assert rc == 2, (argv, err)
         assert err.count("\n") == 1, err
         assert what in err, err
+
+
+# ---------------------------------------------------------------------------
+# the microphones' positions from the recording (nlosloc calibrate-array)
+
+
+def _plane_wave_tdoas(xy: np.ndarray, azimuths, c: float = 343.0) -> list[np.ndarray]:
+    """Exact TDOAs ``tau[i, j] = t_j - t_i`` of plane waves arriving from ``azimuths``."""
+    out = []
+    for az in azimuths:
+        s = -np.array([np.cos(az), np.sin(az)]) / c  # the wave travels away from the source
+        t = xy @ s
+        out.append(t[None, :] - t[:, None])
+    return out
+
+
+def test_fit_array_recovers_what_no_affine_map_explains():
+    from nlosloc.checks.geometry import fit_array
+
+    rng = np.random.default_rng(0)
+    phi = np.arange(8) * np.pi / 4
+    true = np.column_stack([0.1 * np.cos(phi), 0.1 * np.sin(phi), np.ones(8)])
+    taus = _plane_wave_tdoas(true[:, :2], np.linspace(0, 2 * np.pi, 12, endpoint=False))
+    # an affine error (stretch, shear, shift) moves no TDOA against its plane wave: unseen
+    affine = true.copy()
+    affine[:, :2] = true[:, :2] @ np.array([[1.02, 0.01], [0.0, 0.99]]) + [0.003, -0.002]
+    fit = fit_array(taus, affine)
+    np.testing.assert_allclose(fit.positions, affine, atol=1e-9)
+    assert fit.misfit_declared < 1e-12
+    # any other error is found, to the micron, in the declared array's affine frame
+    bad = true.copy()
+    bad[:, :2] += rng.normal(0, 0.005, (8, 2))
+    fit = fit_array(taus, bad)
+    h = np.column_stack([true[:, :2], np.ones(8)])
+    frame, *_ = np.linalg.lstsq(h, bad[:, :2], rcond=None)  # the affine frame the fit keeps
+    np.testing.assert_allclose(fit.positions[:, :2], h @ frame, atol=1e-6)
+    assert fit.misfit_fitted < 1e-3 * fit.misfit_declared
+    assert fit.spread == pytest.approx(np.sqrt(0.5), abs=0.02)  # evenly around (in its frame)
+    np.testing.assert_array_equal(fit.order, np.arange(8))
+    # channels 2 and 5 swapped: the fitted positions sit where the manifest puts the other
+    perm = np.arange(8)
+    perm[[2, 5]] = [5, 2]
+    fit = fit_array([t[np.ix_(perm, perm)] for t in taus], true)
+    np.testing.assert_array_equal(fit.order, perm)
+
+
+def test_one_direction_leaves_the_positions_unfitted():
+    from nlosloc.checks.geometry import fit_array
+
+    phi = np.arange(8) * np.pi / 4
+    true = np.column_stack([0.1 * np.cos(phi), 0.1 * np.sin(phi), np.ones(8)])
+    fit = fit_array(_plane_wave_tdoas(true[:, :2], [0.3] * 5), true)
+    assert fit.spread < 1e-6
+
+
+@pytest.fixture(scope="module")
+def claps(tmp_path_factory):
+    """Claps from 12 directions about an 8-mic ring, simulated, and the front end's events."""
+    from nlosloc.audio.frontend import analyse_audio
+
+    root = tmp_path_factory.mktemp("claps")
+    scene = Path(__file__).parent / "fixtures" / "claps-around.toml"
+    assert run_cli(["simulate", str(scene), "--out", str(root / "s")])[0] == 0
+    s = read_session(root / "s")
+    return root / "s", s, analyse_audio(s)
+
+
+@pytest.mark.slow
+def test_array_geometry_is_checked_and_calibrated_from_claps(claps, tmp_path):
+    import copy
+
+    from nlosloc.checks.geometry import calibrate_array, check_array_geometry
+
+    folder, session, analyses = claps
+    assert check_array_geometry(session, analyses) == []  # as built: nothing to say
+    rng = np.random.default_rng(1)
+    bad = copy.deepcopy(session)
+    bad.array = session.array + rng.normal(0, 0.003, session.array.shape) * [1, 1, 0]
+    found = check_array_geometry(bad, analyses)
+    assert [f.code for f in found] == ["array-geometry"]
+    fit = calibrate_array(bad, analyses)
+    assert fit.n_events >= 12
+    # the shape the fit found against the truth, up to the affine map the data cannot see
+    h = np.column_stack([fit.positions[:, :2], np.ones(8)])
+    a, *_ = np.linalg.lstsq(h, session.array[:, :2], rcond=None)
+    residual = np.linalg.norm(h @ a - session.array[:, :2], axis=1)
+    hd = np.column_stack([bad.array[:, :2], np.ones(8)])
+    ad, *_ = np.linalg.lstsq(hd, session.array[:, :2], rcond=None)
+    declared = np.linalg.norm(hd @ ad - session.array[:, :2], axis=1)
+    assert residual.max() < 1e-3  # the simulator's claps: 0.6 mm
+    assert declared.max() > 2e-3
+    # the command prints the positions to paste and writes them
+    out = tmp_path / "array.json"
+    s = _copy(tmp_path, folder)
+    _toml_positions(s, json.dumps(bad.array.tolist()))
+    rc, text, err = run_cli(["calibrate-array", str(s), "--out", str(out)])
+    assert rc == 0, err
+    assert "[array] positions = " in text
+    np.testing.assert_allclose(json.loads(out.read_text())["positions"], fit.positions, atol=1e-4)
+    rc, _, err = run_cli(["calibrate-array", str(VALID)])
+    assert rc == 2
+    assert "nothing to fit" in err or "record claps from around the array" in err

@@ -73,6 +73,31 @@ def plane_wave_rms(tau: np.ndarray, positions: np.ndarray) -> float:
     return float(np.sqrt(np.mean((A @ s - y) ** 2)))
 
 
+def first_arrival_tdoas(
+    session, analyses, *, window: tuple[float, float] = (-0.5e-3, 1e-3), min_snr: float = 15.0
+) -> list[np.ndarray]:
+    """GCC-PHAT TDOAs ``(M, M)`` s of ``window`` s about each first arrival ``min_snr`` dB up.
+
+    One matrix per event whose first arrival stands ``min_snr`` dB over the
+    noise and whose window lies inside the recording, in time order.
+    """
+    pos = np.asarray(session.array, dtype=float)
+    fs, c = float(session.sample_rate), float(session.speed_of_sound)
+    max_lag = float(np.max(np.linalg.norm(pos[:, None] - pos[None], axis=-1))) / c + 2.0 / fs
+    out = []
+    for an in analyses:
+        first = getattr(an, "first", None)
+        if first is None or not first.snr_db >= min_snr:
+            continue
+        i0 = int(round((first.onset + window[0] - session.start_time) * fs))
+        i1 = int(round((first.onset + window[1] - session.start_time) * fs))
+        if i0 < 0 or i1 > len(session.audio) or i1 - i0 < 16:
+            continue
+        x = np.asarray(session.audio[i0:i1], dtype=float)
+        out.append(gcc_tdoas(x, fs, max_lag, getattr(an, "band", None)))
+    return out
+
+
 def check_channel_order(
     session,
     analyses,
@@ -80,6 +105,7 @@ def check_channel_order(
     window: tuple[float, float] = (-0.5e-3, 1e-3),
     gain: float = 3.0,
     min_snr: float = 15.0,
+    taus=None,
 ) -> list[Finding]:
     """Finding ``channel-order`` when swapping two channels makes the first arrivals' TDOAs fit.
 
@@ -91,26 +117,18 @@ def check_channel_order(
     count. A misfit alone is no evidence: a weak diffracted first arrival with
     a reflection close behind fits no plane wave either (as in the bench's
     corridors at 10 dB); a swap that restores the fit is.
+    ``taus``: the events' TDOAs (:func:`first_arrival_tdoas`), if at hand.
     """
     pos = np.asarray(session.array, dtype=float)
     m = len(pos)
-    fs, c = float(session.sample_rate), float(session.speed_of_sound)
+    fs = float(session.sample_rate)
     if m < 4:
         return []
-    max_lag = float(np.max(np.linalg.norm(pos[:, None] - pos[None], axis=-1))) / c + 2.0 / fs
     swaps = list(itertools.combinations(range(m), 2))
     rows = []
-    for an in analyses:
-        first = getattr(an, "first", None)
-        if first is None or not first.snr_db >= min_snr:
-            continue
-        i0 = int(round((first.onset + window[0] - session.start_time) * fs))
-        i1 = int(round((first.onset + window[1] - session.start_time) * fs))
-        if i0 < 0 or i1 > len(session.audio) or i1 - i0 < 16:
-            continue
-        tau = gcc_tdoas(
-            np.asarray(session.audio[i0:i1], dtype=float), fs, max_lag, getattr(an, "band", None)
-        )
+    if taus is None:
+        taus = first_arrival_tdoas(session, analyses, window=window, min_snr=min_snr)
+    for tau in taus:
         row = [plane_wave_rms(tau, pos)]
         for a, b in swaps:
             perm = np.arange(m)

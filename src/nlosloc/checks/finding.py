@@ -95,11 +95,15 @@ def check_session(session, analyses=None) -> list[Finding]:
     analyses : list of EventAnalysis, optional
         The front end's events (the channel-order check needs their first arrivals).
     """
-    from nlosloc.checks.channels import check_channel_order
+    from nlosloc.checks.channels import check_channel_order, first_arrival_tdoas
     from nlosloc.checks.clocks import check_audio_clock, check_clocks
+    from nlosloc.checks.geometry import check_array_geometry
     from nlosloc.checks.scans import check_scans_against_poses
 
     out = check_clocks(session) + check_scans_against_poses(session)
     if analyses:
-        out += check_channel_order(session, analyses) + check_audio_clock(session, analyses)
+        taus = first_arrival_tdoas(session, analyses)  # the two array checks share them
+        out += check_channel_order(session, analyses, taus=taus)
+        out += check_audio_clock(session, analyses)
+        out += check_array_geometry(session, analyses, taus=taus)
     return out

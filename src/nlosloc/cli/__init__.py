@@ -39,7 +39,7 @@ def _command(name: str):
         from nlosloc.cli import bench as mod
     else:
         from nlosloc.cli import analyse as mod
-    return getattr(mod, f"cmd_{name}")
+    return getattr(mod, f"cmd_{name.replace('-', '_')}")
 
 
 def main(argv=None) -> int:

@@ -170,6 +170,65 @@ def cmd_evaluate(args) -> int:
     return 0
 
 
+def cmd_calibrate_array(args) -> int:
+    """``nlosloc calibrate-array SESSION``: the positions the first arrivals imply."""
+    import json
+
+    from rich.console import Console
+    from rich.table import Table
+
+    from nlosloc.audio.frontend import analyse_audio
+    from nlosloc.checks.geometry import calibrate_array
+    from nlosloc.io import read_session
+
+    session = read_session(args.session)
+    refuse_overwriting([args.out], session.files)
+    fit = calibrate_array(session, analyse_audio(session))
+    if fit is None:
+        raise NlosError(
+            f"{args.session}: fewer than 3 first arrivals 15 dB over the noise: nothing to fit"
+        )
+    if fit.n_events < 8 or fit.spread < 0.3:
+        raise NlosError(
+            f"{args.session}: {fit.n_events} first arrivals spanning a direction spread of "
+            f"{fit.spread:.2f} (need 8 and 0.3): record claps from around the array"
+        )
+    console = Console(width=max(Console().width, 90))
+    table = Table(title=f"{args.session}: microphone positions from {fit.n_events} first arrivals")
+    for col in ("mic", "declared x, y (m)", "fitted x, y (m)", "shift (mm)"):
+        table.add_column(col, justify="right")
+    for k, (d, p, sh) in enumerate(zip(fit.declared, fit.positions, fit.shift, strict=True)):
+        table.add_row(
+            str(k), f"{d[0]:+.4f}, {d[1]:+.4f}", f"{p[0]:+.4f}, {p[1]:+.4f}", f"{sh * 1e3:.1f}"
+        )
+    console.print(table)
+    console.print(
+        f"TDOA misfit {fit.misfit_declared * 1e6:.2f} us with the declared positions, "
+        f"{fit.misfit_fitted * 1e6:.2f} us fitted; direction spread {fit.spread:.2f}"
+    )
+    if list(fit.order) != list(range(len(fit.order))):
+        console.print(
+            f"channel k sits where the manifest puts microphone order[k]: {fit.order.tolist()}"
+        )
+    rows = [[round(float(v), 6) for v in p] for p in fit.positions]
+    console.print("session.toml: [array] positions = " + json.dumps(rows), markup=False)
+    if args.out is not None:
+        doc = {
+            "session": str(args.session),
+            "positions": rows,
+            "declared": fit.declared.tolist(),
+            "shift_m": fit.shift.tolist(),
+            "order": fit.order.tolist(),
+            "misfit_declared_s": fit.misfit_declared,
+            "misfit_fitted_s": fit.misfit_fitted,
+            "events": fit.n_events,
+            "spread": fit.spread,
+        }
+        atomic_text(args.out, json.dumps(doc, indent=2))
+        console.print(f"wrote {args.out}")
+    return 0
+
+
 def cmd_inspect(args) -> int:
     """``nlosloc inspect SESSION``: the events, arrivals, edges and walls found."""
     import json

@@ -179,6 +179,21 @@ def build_parser() -> argparse.ArgumentParser:
         help="the array's angle from the wall face on its side, degrees",
     )
 
+    cal = sub.add_parser(
+        "calibrate-array",
+        help="estimate the microphones' positions and channel order from a recording",
+        description="Fit the microphones' horizontal positions to the first arrivals' time "
+        "differences (GCC-PHAT, plane waves, alternating least squares from the declared "
+        "positions). The recording needs sounds from around the array (claps or clicks from "
+        "several directions); the data fix the positions up to an affine map of the plane, "
+        "so the fit keeps the declared array's frame and finds the rest of the error. Prints "
+        "each microphone's shift and the channel order the fit implies.",
+        epilog="example:\n  nlosloc calibrate-array claps --out array.json",
+        formatter_class=_Formatter,
+    )
+    cal.add_argument("session", type=Path, help="session folder (nlosloc-session/1)")
+    cal.add_argument("--out", type=Path, default=None, help="write the fitted positions as JSON")
+
     i = sub.add_parser(
         "inspect",
         help="show what the front end and the depth perception found in a session",
