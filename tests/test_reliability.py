@@ -589,9 +589,9 @@ def test_a_40_m_walk_keeps_the_target_on_the_grid(tmp_path):
 
 @pytest.mark.slow
 def test_faults_on_the_chamber_are_harmless_or_flagged():
-    from nlosloc.bench.faults import FAULTS, bench_faults, fault_tables
+    from nlosloc.bench.faults import all_faults, bench_faults, fault_tables
 
-    chosen = [f for f in FAULTS if f.name in ("dc-0.05", "channels-reversed", "truncated")]
+    chosen = [f for f in all_faults() if f.name in ("dc-0.05", "channels-reversed", "truncated")]
     res = bench_faults(scenes=("chamber:6",), faults=chosen)
     got = {r["fault"]: r for r in res["rows"]}
     assert got["dc-0.05"]["outcome"] == "harmless"

@@ -103,18 +103,20 @@ def _second_source(a, rng, s, other):
     return out
 
 
-FAULTS = (
-    Fault("dc-0.02", "a DC offset of 0.02 on every channel", _audio(lambda a, *_: a + 0.02)),
-    Fault("dc-0.05", "a DC offset of 0.05 on every channel", _audio(lambda a, *_: a + 0.05)),
-    Fault("channels-reversed", "channel order reversed", _audio(lambda a, *_: a[:, ::-1])),
-    Fault("mics-3mm", "microphone positions off by N(0, 3 mm)", _array_noise(0.003)),
-    Fault("mics-1cm", "microphone positions off by N(0, 1 cm)", _array_noise(0.01)),
-    Fault("noise+20dB", "the microphones' noise 20 dB higher", _audio(_louder_noise(20.0))),
-    Fault("poses-noisy", "SLAM poses off by N(0, 2 cm), N(0, 1 deg)", _pose_noise),
-    Fault("false-detection", "a false camera detection in every frame", _false_detection),
-    Fault("second-source", "a second target clicking at once", _audio(_second_source)),
-    Fault("truncated", "the last 30 % of the audio lost", _truncate),
-)
+def all_faults() -> tuple[Fault, ...]:
+    """The fault cases, in the order of the table."""
+    return (
+        Fault("dc-0.02", "a DC offset of 0.02 on every channel", _audio(lambda a, *_: a + 0.02)),
+        Fault("dc-0.05", "a DC offset of 0.05 on every channel", _audio(lambda a, *_: a + 0.05)),
+        Fault("channels-reversed", "channel order reversed", _audio(lambda a, *_: a[:, ::-1])),
+        Fault("mics-3mm", "microphone positions off by N(0, 3 mm)", _array_noise(0.003)),
+        Fault("mics-1cm", "microphone positions off by N(0, 1 cm)", _array_noise(0.01)),
+        Fault("noise+20dB", "the microphones' noise 20 dB higher", _audio(_louder_noise(20.0))),
+        Fault("poses-noisy", "SLAM poses off by N(0, 2 cm), N(0, 1 deg)", _pose_noise),
+        Fault("false-detection", "a false camera detection in every frame", _false_detection),
+        Fault("second-source", "a second target clicking at once", _audio(_second_source)),
+        Fault("truncated", "the last 30 % of the audio lost", _truncate),
+    )
 
 
 def run_fault(fault: Fault, session, other, base_err, seed: int, tolerance: float) -> dict:
@@ -151,7 +153,7 @@ def run_fault(fault: Fault, session, other, base_err, seed: int, tolerance: floa
 
 
 def bench_faults(
-    scenes=("chamber:6", "corridor", "los"), faults=FAULTS, tolerance: float = 0.5, progress=None
+    scenes=("chamber:6", "corridor", "los"), faults=None, tolerance: float = 0.5, progress=None
 ) -> dict:
     """Every fault on every scene: the table of errors and outcomes.
 
@@ -164,6 +166,7 @@ def bench_faults(
     from nlosloc.bench.catalog import resolve_scene
     from nlosloc.sim.simulate import simulate
 
+    faults = all_faults() if faults is None else faults
     rows, base = [], {}
     total = len(scenes) * (len(faults) + 1)
     done = 0
