@@ -773,3 +773,34 @@ def test_array_geometry_is_checked_and_calibrated_from_claps(claps, tmp_path):
     rc, _, err = run_cli(["calibrate-array", str(VALID)])
     assert rc == 2
     assert "nothing to fit" in err or "record claps from around the array" in err
+
+
+@pytest.fixture(scope="module")
+def valid_result(tmp_path_factory):
+    """``nlosloc localize`` of the chamber: the result file the evaluate fuzz mutates."""
+    root = tmp_path_factory.mktemp("result")
+    folder = write_session(simulated_copy("chamber:6").session, root / "s")
+    assert run_cli(["localize", str(folder), "--out", str(root / "r.json")])[0] == 0
+    return folder, (root / "r.json").read_bytes()
+
+
+@settings(
+    max_examples=100,
+    deadline=None,
+    derandomize=True,
+    suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow],
+)
+@given(data=st.data())
+def test_fuzz_the_result_evaluate_reads(tmp_path_factory, valid_result, data):
+    folder, text = valid_result
+    i = data.draw(st.integers(0, len(text) - 1))
+    tok = data.draw(st.sampled_from(TOKENS)).encode("utf-8", "surrogateescape")
+    cut = data.draw(st.integers(0, 16))
+    root = tmp_path_factory.mktemp("ev")
+    (root / "r.json").write_bytes(text[:i] + tok + text[i + cut :])
+    rc, _, err = run_cli(["evaluate", str(root / "r.json"), str(folder)], timeout=30)
+    assert rc in (0, 2), err
+    assert "Traceback" not in err
+    if rc == 2:
+        assert err.count("\n") == 1, err
+        assert str(root / "r.json") in err, err
