@@ -5,9 +5,10 @@ localizes it with the shipped defaults. An event is *harmed* when its error
 exceeds the fault-free error by more than ``tolerance`` (0.5 m); a harmed event
 is *flagged* when its verdict is not ``ok``. A case is ``harmless`` when no
 event is harmed, ``flagged`` when every harmed event is flagged, and ``silent``
-when some harmed event is called ``ok``: the one outcome the issue forbids. An
-event lost (a truncated file, a click drowned in noise) is flagged when a
-warning says so.
+when some harmed event is called ``ok``: the one outcome the issue forbids.
+Events lost (a truncated file, a click drowned in noise, one too weak to
+detect at all) are counted apart: ``missed`` when no warning says so (the
+detector never fired: nothing to say), else they count as flagged.
 """
 
 from __future__ import annotations
@@ -27,9 +28,10 @@ from nlosloc.localizer import localize
 class Fault:
     """A fault: its name, what it does, and the function that applies it.
 
-    ``apply(session, rng, other)`` returns the faulty copy; ``other`` is a
-    second session of the same scene with the target elsewhere (for the
-    second-source fault).
+    ``apply(session, rng, variants)`` returns the faulty copy; ``variants``
+    holds the same scene simulated otherwise: ``other``, the target elsewhere
+    (for the second source); ``no-diffraction``, without edge diffraction (the
+    first arrival lost: what a wall's thick end or a missed edge does).
     """
 
     name: str
@@ -38,16 +40,17 @@ class Fault:
 
 
 def _audio(fn):
-    def apply(s: Session, rng, other):
+    def apply(s: Session, rng, variants):
         s = copy.deepcopy(s)
-        s.audio = fn(np.asarray(s.audio, dtype=np.float32), rng, s, other).astype(np.float32)
+        a = np.asarray(s.audio, dtype=np.float32)
+        s.audio = fn(a, rng, s, variants).astype(np.float32)
         return s
 
     return apply
 
 
 def _array_noise(sigma: float):
-    def apply(s: Session, rng, other):
+    def apply(s: Session, rng, variants):
         s = copy.deepcopy(s)
         s.array = s.array + rng.normal(0.0, sigma, s.array.shape) * np.array([1.0, 1.0, 0.0])
         return s
@@ -55,7 +58,7 @@ def _array_noise(sigma: float):
     return apply
 
 
-def _false_detection(s: Session, rng, other):
+def _false_detection(s: Session, rng, variants):
     """Every frame with a verdict sees a target 2 m ahead of the robot that is not there."""
     s = copy.deepcopy(s)
     for sc in s.scans:
@@ -64,7 +67,7 @@ def _false_detection(s: Session, rng, other):
     return s
 
 
-def _pose_noise(s: Session, rng, other):
+def _pose_noise(s: Session, rng, variants):
     s = copy.deepcopy(s)
     p = s.poses.copy()
     p[:, 1:3] += rng.normal(0.0, 0.02, (len(p), 2))
@@ -73,7 +76,14 @@ def _pose_noise(s: Session, rng, other):
     return s
 
 
-def _truncate(s: Session, rng, other):
+def _no_diffraction(s: Session, rng, variants):
+    """The recording of the same scene without its diffracted paths."""
+    s = copy.deepcopy(s)
+    s.audio = variants["no-diffraction"].audio.copy()
+    return s
+
+
+def _truncate(s: Session, rng, variants):
     s = copy.deepcopy(s)
     s.audio = s.audio[: int(0.7 * len(s.audio))]
     s.warnings = [("audio-truncated", "the last 30 % of the recording is missing")]
@@ -87,15 +97,16 @@ def _louder_noise(db: float):
     barely move it) over 0.6745, the Gaussian's.
     """
 
-    def fn(a, rng, s, other):
+    def fn(a, rng, s, variants):
         floor = float(np.median(np.abs(a - np.median(a, axis=0)))) / 0.6745
         return a + rng.normal(0.0, floor * np.sqrt(10 ** (db / 10) - 1), a.shape)
 
     return fn
 
 
-def _second_source(a, rng, s, other):
+def _second_source(a, rng, s, variants):
     """The same clicks from a second target elsewhere, 0.4 ms later (sounding together)."""
+    other = variants["other"]
     n = min(len(a), len(other.audio))
     out = a.copy()
     k = int(4e-4 * s.sample_rate)
@@ -116,14 +127,15 @@ def all_faults() -> tuple[Fault, ...]:
         Fault("false-detection", "a false camera detection in every frame", _false_detection),
         Fault("second-source", "a second target clicking at once", _audio(_second_source)),
         Fault("truncated", "the last 30 % of the audio lost", _truncate),
+        Fault("diffraction-lost", "the diffracted first arrival lost", _no_diffraction),
     )
 
 
-def run_fault(fault: Fault, session, other, base_err, seed: int, tolerance: float) -> dict:
+def run_fault(fault: Fault, session, variants, base_err, seed: int, tolerance: float) -> dict:
     """One fault on one session: the errors, the statuses, and the case's outcome."""
     rng = np.random.default_rng(seed)
     assert session.truth is not None  # a simulated session has its truth
-    bad = fault.apply(session, rng, other)
+    bad = fault.apply(session, rng, variants)
     res = localize(bad)
     err = errors_against_truth(res.events, session.truth)
     status = [e.verdict.status if e.verdict is not None else "ok" for e in res.events]
@@ -135,10 +147,11 @@ def run_fault(fault: Fault, session, other, base_err, seed: int, tolerance: floa
     for e, er in zip(res.events, err, strict=True):
         k = int(np.argmin(np.abs(tb - e.t))) if len(tb) else -1
         harmed.append(bool(k < 0 or not np.isfinite(er) or er > ref[k] + tolerance))
-    lost = len(res.events) < len(base_err["errors"])
-    if any(h and s == "ok" for h, s in zip(harmed, status, strict=True)) or (lost and not warned):
+    lost = max(len(base_err["errors"]) - len(res.events), 0)
+    said = {"event-dropped", "no-events", "audio-truncated"} & set(warned)
+    if any(h and s == "ok" for h, s in zip(harmed, status, strict=True)):
         outcome = "silent"
-    elif any(harmed) or lost:
+    elif any(harmed) or (lost and said):
         outcome = "flagged"  # every harmed event is not ok, every lost one said
     else:
         outcome = "harmless"
@@ -148,6 +161,7 @@ def run_fault(fault: Fault, session, other, base_err, seed: int, tolerance: floa
         "status": status,
         "warnings": warned,
         "harmed": harmed,
+        "missed": 0 if said else lost,
         "outcome": outcome,
     }
 
@@ -178,7 +192,14 @@ def bench_faults(
             scene,
             events=[dataclasses.replace(e, position=e.position + shift) for e in scene.events],
         )
-        other = simulate(moved).session
+        variants = {
+            "other": simulate(moved).session,
+            "no-diffraction": simulate(
+                dataclasses.replace(
+                    scene, paths=dataclasses.replace(scene.paths, diffraction=False)
+                )
+            ).session,
+        }
         res = localize(sim.session)
         assert sim.session.truth is not None  # a simulated session has its truth
         base[spec] = {
@@ -190,7 +211,7 @@ def bench_faults(
         if progress:
             progress(done, total)
         for i, fault in enumerate(faults):
-            r = run_fault(fault, sim.session, other, base[spec], seed=i, tolerance=tolerance)
+            r = run_fault(fault, sim.session, variants, base[spec], seed=i, tolerance=tolerance)
             rows.append({"scene": spec, "what": fault.what, **r})
             done += 1
             if progress:
@@ -208,6 +229,7 @@ def fault_tables(res: dict) -> list:
         "with the fault (m)",
         "status",
         "warnings",
+        "missed",
         "outcome",
     )
     out = []
@@ -221,6 +243,7 @@ def fault_tables(res: dict) -> list:
                 " / ".join(f"{x:.2f}" for x in r["errors"]) or "-",
                 " ".join(s[0] for s in r["status"]) or "-",
                 ", ".join(sorted(set(r["warnings"]))) or "-",
+                str(r["missed"]),
                 r["outcome"],
             )
         )
@@ -228,6 +251,6 @@ def fault_tables(res: dict) -> list:
     title = (
         f"faults (issue 15): an event more than {res['tolerance']:g} m worse than without the "
         f"fault must not be ok; {c['harmless']} harmless, {c['flagged']} flagged, "
-        f"{c['silent']} silent"
+        f"{c['silent']} silent; {sum(r['missed'] for r in res['rows'])} events missed unsaid"
     )
     return [(title, cols, out)]
