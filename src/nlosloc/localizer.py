@@ -647,11 +647,16 @@ class Localizer:
             sigma = sigma_radius(est.point_cov)
             levels = tuple(self.cfg.credible_levels)
             areas = credible_areas(f.belief, self.grid, (*levels, 0.5))
+            at = None
+            if raw is not None and est.modes and self.grid.contains(est.point[None])[0]:
+                iy, ix = self.grid.index_of(est.point[None])
+                at = float(raw[iy[0], ix[0]])
             reasons = event_reasons(
                 obs,
                 est,
                 sigma,
                 raw,
+                at_estimate=at,
                 max_range=self.session.max_range,
                 area50=areas[-1],
                 findings=self.findings,

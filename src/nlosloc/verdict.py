@@ -43,12 +43,33 @@ class VerdictConfig:
     flat_likelihood : float
         The auditory log-likelihood's spread (its maximum minus its median over
         the grid) below which it tells nothing of where the target is, nats.
+    detection_conflict : float
+        The camera reports targets near the event, the nearest this far off the
+        first arrival's bearing, rad: the detection is false, or of someone
+        else, and the caller is out of view (a detection of the caller lies
+        along its direct sound; the observation calls it seen within 5 deg).
+    direct_conflict : float
+        A line-of-sight event whose estimate lies this far off the direct
+        sound's bearing, rad: the belief follows something the sound
+        contradicts (another detection).
+    unheard : float
+        The event's own auditory log-likelihood at the estimate this far below
+        its best over the grid, nats (log 100: under 1 %): the belief rests on
+        earlier evidence the sound contradicts.
+    detection_spread : float
+        The camera's detections near the event lying this far apart, m: more
+        than one target in view (a moving caller covers under 1 m in the 0.5 s
+        window), and the sound's direction alone may not tell which called.
     """
 
     min_mode_mass: float = 0.7
     uncertain_sigma: float = 1.0
     abstain_radius: float = 2.0
     flat_likelihood: float = 1.0
+    detection_conflict: float = float(np.deg2rad(7.0))
+    direct_conflict: float = float(np.deg2rad(6.0))
+    detection_spread: float = 1.0
+    unheard: float = float(np.log(100.0))
 
     def __post_init__(self):
         if not 0 < self.min_mode_mass <= 1:
@@ -57,6 +78,14 @@ class VerdictConfig:
             raise ConfigError("uncertain_sigma and abstain_radius: expected finite, > 0 m")
         if not 0 <= self.flat_likelihood < np.inf:
             raise ConfigError(f"flat_likelihood: expected >= 0, got {self.flat_likelihood!r}")
+        for name in ("detection_conflict", "direct_conflict"):
+            v = getattr(self, name)
+            if not 0 < v <= np.pi:
+                raise ConfigError(f"{name}: expected (0, pi] rad, got {v!r}")
+        if not 0 < self.unheard < np.inf:
+            raise ConfigError(f"unheard: expected > 0 nats, got {self.unheard!r}")
+        if not 0 < self.detection_spread < np.inf:
+            raise ConfigError(f"detection_spread: expected > 0 m, got {self.detection_spread!r}")
 
 
 @dataclass(frozen=True)
@@ -117,6 +146,7 @@ def event_reasons(
     findings=(),
     downweighted: str | None = None,
     cfg: VerdictConfig | None = None,
+    at_estimate: float | None = None,
 ) -> list[Reason]:
     """Every reason to doubt one event's estimate.
 
@@ -138,6 +168,8 @@ def event_reasons(
     downweighted : str, optional
         Why the filter down-weighted the event's likelihood, if it did.
     cfg : VerdictConfig, optional
+    at_estimate : float, optional
+        ``loglik`` at the estimate's cell, nats.
     """
     cfg = cfg or VerdictConfig()
     out = []
@@ -178,6 +210,41 @@ def event_reasons(
                     f"in view {hit:.1f} m off and passes no perceived edge",
                 )
             )
+    dets = np.asarray(obs.detections, dtype=float).reshape(-1, 2)
+    if first is not None and len(dets) and not obs.seen:
+        v = dets - np.asarray(obs.origin, dtype=float)
+        off = np.abs(np.angle(np.exp(1j * (np.arctan2(v[:, 1], v[:, 0]) - first.azimuth_map))))
+        k = int(np.argmin(off))
+        if off[k] > cfg.detection_conflict:
+            out.append(
+                Reason(
+                    "detection-elsewhere",
+                    f"the camera reports a target at ({dets[k, 0]:.1f}, {dets[k, 1]:.1f}) m, "
+                    f"{np.rad2deg(off[k]):.0f} deg off the sound's first arrival: a false "
+                    "detection or someone else; the caller is out of view",
+                )
+            )
+    if len(dets) > 1:
+        apart = float(np.max(np.linalg.norm(dets[:, None] - dets[None], axis=-1)))
+        if apart > cfg.detection_spread:
+            out.append(
+                Reason(
+                    "several-detections",
+                    f"the camera reports targets {apart:.1f} m apart near the event: more than "
+                    "one in view, which called the sound's direction may not tell",
+                )
+            )
+    if first is not None and obs.kind == "los" and estimate.modes:
+        v = np.asarray(estimate.modes[0].estimate, dtype=float) - np.asarray(obs.origin, float)
+        off = abs(float(np.angle(np.exp(1j * (np.arctan2(v[1], v[0]) - first.azimuth_map)))))
+        if off > cfg.direct_conflict and np.hypot(*v) > 0.3:
+            out.append(
+                Reason(
+                    "estimate-off-sound",
+                    f"a line-of-sight event whose estimate lies {np.rad2deg(off):.0f} deg off "
+                    "its direct sound: the belief follows something the sound contradicts",
+                )
+            )
     if obs.seen and an.published_nlos_test():
         out.append(
             Reason(
@@ -195,6 +262,16 @@ def event_reasons(
                 Reason(
                     "unexplained-first",
                     f"no hypothesis explains the arrivals (likelihood spread {spread:.2f} nats)",
+                )
+            )
+    if loglik is not None and at_estimate is not None:
+        gap = float(np.max(loglik)) - at_estimate
+        if gap > cfg.unheard:
+            out.append(
+                Reason(
+                    "unheard",
+                    f"the event's own sound puts the estimate {gap:.1f} nats below its best "
+                    "place: the belief rests on earlier evidence the sound contradicts",
                 )
             )
     if downweighted:

@@ -59,11 +59,25 @@ def _array_noise(sigma: float):
 
 
 def _false_detection(s: Session, rng, variants):
-    """Every frame with a verdict sees a target 2 m ahead of the robot that is not there."""
+    """A person-like thing that is not the caller (a poster, a mannequin), fixed in the map.
+
+    It stands 2 m ahead of where the robot starts; every frame with a verdict that has it
+    within 40 deg of its axis and in range reports it (with 5 cm of noise).
+    """
     s = copy.deepcopy(s)
+    x0, y0, yaw0 = s.pose_at(float(s.poses[0, 0]))
+    fake = np.array([x0 + 2.0 * np.cos(yaw0), y0 + 2.0 * np.sin(yaw0)])
     for sc in s.scans:
-        if sc.detections is not None:
-            sc.detections = np.vstack([sc.detections, [[2.0, rng.uniform(-0.5, 0.5)]]])
+        if sc.detections is None or not s.poses[0, 0] <= sc.t <= s.poses[-1, 0]:
+            continue
+        x, y, yaw = s.pose_at(sc.t)
+        d = fake - [x, y]
+        c, si = np.cos(yaw), np.sin(yaw)
+        local = np.array([c * d[0] + si * d[1], -si * d[0] + c * d[1]])
+        if local[0] > 0 and abs(np.arctan2(local[1], local[0])) < np.deg2rad(40.0):
+            if np.hypot(*local) < s.max_range:
+                det = local + rng.normal(0.0, 0.05, 2)
+                sc.detections = np.vstack([sc.detections, det[None]])
     return s
 
 
@@ -124,7 +138,7 @@ def all_faults() -> tuple[Fault, ...]:
         Fault("mics-1cm", "microphone positions off by N(0, 1 cm)", _array_noise(0.01)),
         Fault("noise+20dB", "the microphones' noise 20 dB higher", _audio(_louder_noise(20.0))),
         Fault("poses-noisy", "SLAM poses off by N(0, 2 cm), N(0, 1 deg)", _pose_noise),
-        Fault("false-detection", "a false camera detection in every frame", _false_detection),
+        Fault("false-detection", "a false person in view, fixed in the map", _false_detection),
         Fault("second-source", "a second target clicking at once", _audio(_second_source)),
         Fault("truncated", "the last 30 % of the audio lost", _truncate),
         Fault("diffraction-lost", "the diffracted first arrival lost", _no_diffraction),
