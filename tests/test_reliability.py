@@ -804,3 +804,24 @@ def test_fuzz_the_result_evaluate_reads(tmp_path_factory, valid_result, data):
     if rc == 2:
         assert err.count("\n") == 1, err
         assert str(root / "r.json") in err, err
+
+
+@pytest.mark.parametrize(
+    ("spec", "code"), [("chamber:6", "detection-elsewhere"), ("los", "estimate-off-sound")]
+)
+def test_a_false_person_in_view_is_never_ok(spec, code):
+    """A poster 2 m ahead, detected in every frame: the estimates move, none is called ok."""
+    from nlosloc.bench.faults import all_faults
+    from nlosloc.localizer import localize
+
+    fault = next(f for f in all_faults() if f.name == "false-detection")
+    session = simulated_copy(spec).session
+    clean = localize(session)
+    bad = localize(fault.apply(session, np.random.default_rng(0), {}))
+    moved = [np.hypot(a.x - b.x, a.y - b.y) for a, b in zip(clean.events, bad.events, strict=True)]
+    assert max(moved) > 1.0  # the camera's evidence outweighs the clicks
+    for e, d in zip(bad.events, moved, strict=True):
+        if d > 0.5:
+            assert e.verdict.status != "ok", e.verdict.line()
+    codes = {r.code for e in bad.events for r in e.verdict.reasons}
+    assert code in codes
