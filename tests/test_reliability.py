@@ -337,6 +337,7 @@ def test_scene_rates_durations_and_counts_are_bounded(tmp_path):
         ("camera", "rate"): (1e6, "camera.rate: expected <= 120"),
         ("simulation", "duration"): (1e9, "simulation.duration: expected <= 600"),
         ("propagation", "diffraction_duration"): (1e6, "diffraction_duration: expected <= 1"),
+        ("array", "height"): (7999.0, "array.height: expected <= 10"),  # 49 s to render
     }
     for (table, key), (value, what) in cases.items():
         data = json.loads(json.dumps(base))

@@ -436,7 +436,9 @@ def scene_from_dict(data: dict, file: str, base_dir: Path | None = None, positio
         combined=prop.boolean("combined", True),
         second_order_diffraction=prop.boolean("second_order_diffraction", True),
         floor_reflection=prop.number("floor_reflection", 0.9, lo=0, hi=1) if floor else None,
-        ceiling_height=prop.number("ceiling_height", 2.6, lo=0, lo_open=True) if ceiling else None,
+        ceiling_height=prop.number("ceiling_height", 2.6, lo=0, lo_open=True, hi=100.0)
+        if ceiling
+        else None,
         ceiling_reflection=prop.number("ceiling_reflection", 0.8, lo=0, hi=1),
     )
     render = RenderConfig(
@@ -448,14 +450,14 @@ def scene_from_dict(data: dict, file: str, base_dir: Path | None = None, positio
     trajectory = _trajectory(root.sub("robot"))
     sl = root.sub("slam")
     slam = SlamConfig(
-        position_noise=sl.number("position_noise", 0.0, lo=0),
-        yaw_noise=np.deg2rad(sl.number("yaw_noise_deg", 0.0, lo=0)),
-        drift=sl.number("drift", 0.0, lo=0),
+        position_noise=sl.number("position_noise", 0.0, lo=0, hi=10.0),
+        yaw_noise=np.deg2rad(sl.number("yaw_noise_deg", 0.0, lo=0, hi=180.0)),
+        drift=sl.number("drift", 0.0, lo=0, hi=1.0),
         rate=sl.number("rate", 30.0, lo=0, lo_open=True, hi=1000.0),
     )
     source = _source(root.sub("source"), base_dir)
     positions, events, event_keys = _events(root, position)
-    noise = root.sub("noise").number("rms", 0.0, lo=0)
+    noise = root.sub("noise").number("rms", 0.0, lo=0, hi=1e3)
     last = max(e.t for e in events)
     duration = sim.number("duration", last + 0.5, lo=0, lo_open=True, hi=600.0)
     if duration <= last:
@@ -510,7 +512,7 @@ def _walls(root: _Table) -> list[Wall]:
         turn = np.einsum("ij,ij->i", seg[:-1], seg[1:])
         if np.any(turn < -0.999):
             t.fail("points", f"wall doubles back on itself at point {int(np.argmin(turn)) + 1}")
-        thickness = t.number("thickness", 0.0, lo=0)
+        thickness = t.number("thickness", 0.0, lo=0, hi=10.0)
         if thickness == 0 and len(pts) > 2:
             t.fail("thickness", "expected > 0 for a polyline wall (thin screens must be straight)")
         walls.append(
@@ -530,8 +532,8 @@ def _channels(t: _Table) -> ChannelConfig:
         delay_std=t.number("delay_us_std", 0.0, lo=0, hi=1000) * 1e-6,
         lowcut_hz=t.number("lowcut_hz", 0.0, lo=0, hi=1000),
         lowcut_spread=t.number("lowcut_spread", 0.0, lo=0, hi=1),
-        self_noise_rms=t.number("self_noise_rms", 0.0, lo=0),
-        self_noise_corner_hz=t.number("self_noise_corner_hz", 1000.0, lo=0, lo_open=True),
+        self_noise_rms=t.number("self_noise_rms", 0.0, lo=0, hi=1e3),
+        self_noise_corner_hz=t.number("self_noise_corner_hz", 1000.0, lo=0, lo_open=True, hi=1e5),
     )
 
 
@@ -543,14 +545,14 @@ def _array(t: _Table) -> np.ndarray:
         name = t.string("preset", choices=preset_names())
         if name is None:
             t.fail("preset", "missing required key for layout = 'preset'")
-        return preset(str(name), t.number("height", 1.0, lo=0))
+        return preset(str(name), t.number("height", 1.0, lo=0, hi=10.0))
     n = t.integer("count", 8, lo=2, hi=1024)
-    radius = t.number("radius", 0.10, lo=0, lo_open=True)
-    offset = np.deg2rad(t.number("offset_deg", 0.0))
+    radius = t.number("radius", 0.10, lo=0, lo_open=True, hi=2.0)
+    offset = np.deg2rad(t.number("offset_deg", 0.0, lo=-3600.0, hi=3600.0))
     phi = offset + 2 * np.pi * np.arange(n) / n
     ring = np.column_stack([radius * np.cos(phi), radius * np.sin(phi)])
     if layout == "ring":
-        z = t.number("height", 1.0, lo=0)
+        z = t.number("height", 1.0, lo=0, hi=10.0)
         return np.column_stack([ring, np.full(n, z)])
     heights = t.array("heights", None, np.array([0.95, 1.05]))
     if len(heights) != 2:
@@ -569,11 +571,11 @@ def _array(t: _Table) -> np.ndarray:
 def _camera(t: _Table) -> CameraConfig:
     return CameraConfig(
         fov=np.deg2rad(t.number("fov_deg", 87.0, lo=1.0, hi=360.0)),
-        yaw=np.deg2rad(t.number("yaw_deg", 0.0)),
+        yaw=np.deg2rad(t.number("yaw_deg", 0.0, lo=-3600.0, hi=3600.0)),
         max_range=t.number("max_range", 6.0, lo=0, lo_open=True, hi=100.0),
         p_detect=t.number("p_detect", 0.9, lo=0, hi=1),
-        range_noise=t.number("range_noise", 0.01, lo=0),
-        detection_noise=t.number("detection_noise", 0.05, lo=0),
+        range_noise=t.number("range_noise", 0.01, lo=0, hi=10.0),
+        detection_noise=t.number("detection_noise", 0.05, lo=0, hi=10.0),
         rate=t.number("rate", 10.0, lo=0, lo_open=True, hi=120.0),
         angle_increment=np.deg2rad(t.number("angle_increment_deg", 0.5, lo=0.01, hi=10.0)),
     )
@@ -584,12 +586,12 @@ def _trajectory(t: _Table) -> Trajectory:
         wp = t.array("waypoints", 2, min_rows=2)
         if np.any(np.hypot(*np.diff(wp, axis=0).T) < 1e-6):
             t.fail("waypoints", "expected distinct consecutive waypoints")
-        yaw = t.number("yaw_deg", None)
+        yaw = t.number("yaw_deg", None, lo=-3600.0, hi=3600.0)
         return Trajectory(
             waypoints=wp,
             yaw=None if yaw is None else np.deg2rad(yaw),
-            speed=t.number("speed", 0.5, lo=0, lo_open=True),
-            start=t.number("start", 0.0, lo=0),
+            speed=t.number("speed", 0.5, lo=0, lo_open=True, hi=10.0),
+            start=t.number("start", 0.0, lo=0, hi=600.0),
         )
     pose = t.array("pose", None, np.array([0.0, 0.0, 0.0]))
     if len(pose) != 3:
@@ -614,14 +616,14 @@ def _source(t: _Table, base_dir: Path) -> SourceConfig:
         frequency=t.number("frequency", 3000.0, lo=20.0, hi=20000.0),
         cycles=t.number("cycles", 3.0, lo=0.5, hi=100.0),
         file=file,
-        level=t.number("level", 1.0, lo=0, lo_open=True),
+        level=t.number("level", 1.0, lo=0, lo_open=True, hi=1e6),
     )
 
 
 def _events(root: _Table, position):
     tgt = root.sub("target")
     positions = tgt.array("positions", 2, np.zeros((0, 2)), min_rows=0)
-    height = tgt.number("height", 1.0, lo=0)
+    height = tgt.number("height", 1.0, lo=0, hi=10.0)
     if position is None and "position" in tgt.data:
         v = tgt.data["position"]
         position = (
@@ -655,12 +657,12 @@ def _events(root: _Table, position):
             root.fail("events", f"expected at most 10000 events, got {len(raw)}")
         for i, e in enumerate(raw):
             et = _Table(e if isinstance(e, dict) else {}, root.file, f"events[{i}].")
-            ti = et.number("t", required=True, lo=0)
+            ti = et.number("t", required=True, lo=0, hi=600.0)
             p = et.array("position", 2, None)
             if p is None and where is None:
                 et.fail("position", "missing required key (no [target] position either)")
             xy = where if p is None else p[0]
-            events.append(Event(ti, np.array([*xy, et.number("z", height, lo=0)])))
+            events.append(Event(ti, np.array([*xy, et.number("z", height, lo=0, hi=10.0)])))
             keys.append("target.position" if p is None else f"events[{i}].position")
     if not events:
         root.fail("events", "expected at least one sound event")
