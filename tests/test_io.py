@@ -125,7 +125,7 @@ def test_round_trip_edge_values(tmp_path):
     with pytest.raises(SessionError, match="too short"):
         read_session(tmp_path)
     anything = ReadLimits(min_duration=0.0, max_sample=math.inf, extent=math.inf)
-    back = read_session(tmp_path, anything)
+    back = read_session(tmp_path, anything, remove_dc=False)
     assert_sessions_equal(back, session)
     assert back.meta["generator"]["scene"] == session.meta["generator"]["scene"]
     assert "p_detect" not in tomllib.loads((tmp_path / "session.toml").read_text())["camera"]

@@ -826,3 +826,16 @@ def test_a_false_person_in_view_is_never_ok(spec, code):
             assert e.verdict.status != "ok", e.verdict.line()
     codes = {r.code for e in bad.events for r in e.verdict.reasons}
     assert code in codes
+
+
+def test_the_reader_removes_dc_in_place(tmp_path, chamber_folder):
+    folder, _ = chamber_folder
+    s = _copy(tmp_path, folder)
+    _audio(s, lambda a, fs: (a + np.float32([0.05, -0.02, 0, 0, 0, 0, 0, 0.01]), fs))
+    kept = read_session(s, remove_dc=False).audio
+    np.testing.assert_allclose(np.median(kept, axis=0)[:2], [0.05, -0.02], atol=1e-3)
+    audio = read_session(s).audio
+    assert audio.dtype == np.float32
+    np.testing.assert_allclose(np.median(audio, axis=0), 0.0, atol=1e-4)
+    clean = read_session(folder).audio  # no offset that matters: the file's samples exactly
+    np.testing.assert_array_equal(clean, read_session(folder, remove_dc=False).audio)

@@ -22,6 +22,7 @@ from nlosloc.audio.dirmap import noise_reference
 from nlosloc.audio.events import EventConfig, SoundEvent, detect_events
 from nlosloc.audio.spectra import diffraction_loss
 from nlosloc.configfile import require_finite, require_positive
+from nlosloc.io.read import dc_offsets
 from nlosloc.timing import stage
 
 
@@ -144,32 +145,23 @@ def _noise_segment(audio, fs, start, prev_stop, span, lookback):
     return audio[a:b]
 
 
-def remove_dc(audio: np.ndarray, sample: int = 20_000, significant: float = 0.1) -> np.ndarray:
-    """The recording less each channel's median: the offset real ADCs and MEMS mics add.
+def remove_dc(audio: np.ndarray) -> np.ndarray:
+    """The recording less each channel's DC offset, where one matters.
 
-    The median and the noise's spread (the median absolute deviation over
-    0.6745, the Gaussian's) are taken on every k-th sample, at most ``sample``
-    of them; an offset under ``significant`` times the spread on every channel
-    changes nothing the front end measures and is left (no copy is made).
+    See :func:`nlosloc.io.read.dc_offsets`.
 
     Parameters
     ----------
     audio : (n_samples, n_channels) array
-    sample : int
-    significant : float
 
     Returns
     -------
     numpy.ndarray
-        Same shape; ``audio`` itself when no channel has a significant offset.
+        Same shape; ``audio`` itself when no channel has a significant offset
+        (the reader has removed it already from a session read from files).
     """
-    # channels as rows: a median along contiguous memory
-    sub = np.array(audio[:: max(len(audio) // sample, 1)].T, dtype=float, order="C")
-    offset = np.median(sub, axis=1)
-    spread = np.median(np.abs(sub - offset[:, None]), axis=1) / 0.6745
-    if not np.any(np.abs(offset) > significant * spread):
-        return audio
-    return audio - offset.astype(audio.dtype)
+    offset = dc_offsets(audio)
+    return audio if offset is None else audio - offset.astype(audio.dtype)
 
 
 def analyse_audio(

@@ -94,13 +94,19 @@ def _number(v, file, key, lo=None, hi=None, lo_open=False):
     return f
 
 
-def read_session(folder: str | Path, limits: ReadLimits | None = None) -> Session:
+def read_session(
+    folder: str | Path, limits: ReadLimits | None = None, remove_dc: bool = True
+) -> Session:
     """Read and validate a session folder.
 
     Parameters
     ----------
     folder : str or Path
     limits : ReadLimits, optional
+    remove_dc : bool
+        Subtract each channel's DC offset where it matters (:func:`dc_offsets`:
+        real ADCs and MEMS microphones have one), in place as the audio is read;
+        False: the samples exactly as the file holds them.
 
     Returns
     -------
@@ -162,7 +168,7 @@ def read_session(folder: str | Path, limits: ReadLimits | None = None) -> Sessio
     warnings: list[tuple[str, str]] = []
     audio_file = input_file(root, audio_name, "audio file")
     assert audio_file is not None
-    audio, fs = _read_audio(audio_file, len(array), lim, warnings)
+    audio, fs = _read_audio(audio_file, len(array), lim, warnings, remove_dc)
     poses_file = input_file(root, "poses.csv", "poses file")
     assert poses_file is not None
     poses = _read_poses(poses_file, lim)
@@ -245,7 +251,29 @@ def _read_array(positions, manifest: Path, lim: ReadLimits) -> np.ndarray:
     return array
 
 
-def _read_audio(path: Path, n_mics: int, lim: ReadLimits, warnings: list):
+def dc_offsets(audio: np.ndarray, sample: int = 20_000, significant: float = 0.1):
+    """Each channel's DC offset, or None when no channel's matters: ``(M,)`` or None.
+
+    The offset is the channel's median, the noise's spread its median absolute
+    deviation over 0.6745 (the Gaussian's), both on every k-th sample (at most
+    ``sample`` of them, so that a long recording costs no copy). Offsets under
+    ``significant`` times the spread on every channel change nothing the front
+    end measures: None.
+
+    Parameters
+    ----------
+    audio : (n_samples, n_channels) array
+    sample : int
+    significant : float
+    """
+    # channels as rows: a median along contiguous memory
+    sub = np.array(audio[:: max(len(audio) // sample, 1)].T, dtype=float, order="C")
+    offset = np.median(sub, axis=1)
+    spread = np.median(np.abs(sub - offset[:, None]), axis=1) / 0.6745
+    return offset if np.any(np.abs(offset) > significant * spread) else None
+
+
+def _read_audio(path: Path, n_mics: int, lim: ReadLimits, warnings: list, remove_dc: bool):
     try:
         audio, fs = sf.read(path, dtype="float32", always_2d=True)
     except (sf.LibsndfileError, RuntimeError, TypeError, ValueError) as e:
@@ -265,12 +293,22 @@ def _read_audio(path: Path, n_mics: int, lim: ReadLimits, warnings: list):
             f"{len(audio)} samples ({len(audio) / fs:.3g} s): too short to hold a sound event "
             f"(expected at least {lim.min_duration:g} s)",
         )
-    if not np.all(np.isfinite(audio)):
-        bad = int(np.argmax(~np.isfinite(audio).all(axis=1)))
-        _fail(path, f"NaN or inf sample (first at sample {bad})")
-    peak = float(np.max(np.abs(audio)))
+    # block by block: no temporary the size of the recording
+    block = 1 << 18
+    peak = 0.0
+    for a in range(0, len(audio), block):
+        x = audio[a : a + block]
+        if not np.all(np.isfinite(x)):
+            bad = a + int(np.argmax(~np.isfinite(x).all(axis=1)))
+            _fail(path, f"NaN or inf sample (first at sample {bad})")
+        peak = max(peak, float(np.max(np.abs(x))))
     if peak > lim.max_sample:
         _fail(path, f"sample magnitude {peak:.3g}: expected at most {lim.max_sample:g}")
+    offset = dc_offsets(audio) if remove_dc else None
+    if offset is not None:
+        off = offset.astype(audio.dtype)
+        for a in range(0, len(audio), block):
+            audio[a : a + block] -= off
     short = _wav_shortfall(path, audio.shape, fs)
     if short is not None:
         warnings.append(("audio-truncated", short))
