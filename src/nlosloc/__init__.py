@@ -35,6 +35,7 @@ _API = {
     "write_session": "nlosloc.io",
     "Session": "nlosloc.io",
     "Scan": "nlosloc.io",
+    "ReadLimits": "nlosloc.io",
     "load_scene": "nlosloc.sim.scene",
     "Scene": "nlosloc.sim.scene",
     "simulate": "nlosloc.sim.simulate",
