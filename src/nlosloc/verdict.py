@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from nlosloc.angles import wrap_angle
 from nlosloc.configfile import ConfigError
 from nlosloc.sim.geometry import ray_cast
 
@@ -213,7 +214,7 @@ def event_reasons(
     dets = np.asarray(obs.detections, dtype=float).reshape(-1, 2)
     if first is not None and len(dets) and not obs.seen:
         v = dets - np.asarray(obs.origin, dtype=float)
-        off = np.abs(np.angle(np.exp(1j * (np.arctan2(v[:, 1], v[:, 0]) - first.azimuth_map))))
+        off = np.abs(wrap_angle(np.arctan2(v[:, 1], v[:, 0]) - first.azimuth_map))
         k = int(np.argmin(off))
         if off[k] > cfg.detection_conflict:
             out.append(
@@ -236,7 +237,7 @@ def event_reasons(
             )
     if first is not None and obs.kind == "los" and estimate.modes:
         v = np.asarray(estimate.modes[0].estimate, dtype=float) - np.asarray(obs.origin, float)
-        off = abs(float(np.angle(np.exp(1j * (np.arctan2(v[1], v[0]) - first.azimuth_map)))))
+        off = abs(float(wrap_angle(np.arctan2(v[1], v[0]) - first.azimuth_map)))
         if off > cfg.direct_conflict and np.hypot(*v) > 0.3:
             out.append(
                 Reason(

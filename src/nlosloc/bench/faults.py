@@ -22,6 +22,7 @@ import numpy as np
 from nlosloc.evaluate import errors_against_truth
 from nlosloc.io import Session
 from nlosloc.localizer import localize
+from nlosloc.perception.scan import map_to_robot
 
 
 @dataclasses.dataclass(frozen=True)
@@ -70,10 +71,7 @@ def _false_detection(s: Session, rng, variants):
     for sc in s.scans:
         if sc.detections is None or not s.poses[0, 0] <= sc.t <= s.poses[-1, 0]:
             continue
-        x, y, yaw = s.pose_at(sc.t)
-        d = fake - [x, y]
-        c, si = np.cos(yaw), np.sin(yaw)
-        local = np.array([c * d[0] + si * d[1], -si * d[0] + c * d[1]])
+        local = map_to_robot(fake[None], s.pose_at(sc.t))[0]
         if local[0] > 0 and abs(np.arctan2(local[1], local[0])) < np.deg2rad(40.0):
             if np.hypot(*local) < s.max_range:
                 det = local + rng.normal(0.0, 0.05, 2)

@@ -34,7 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from nlosloc.checks.channels import first_arrival_tdoas
+from nlosloc.checks.channels import first_arrival_tdoas, plane_wave_rms
 from nlosloc.checks.finding import Finding
 
 
@@ -111,12 +111,7 @@ def _affine_onto(xy: np.ndarray, ref: np.ndarray) -> np.ndarray:
 
 def _event_misfits(taus: list[np.ndarray], xy: np.ndarray) -> np.ndarray:
     """Each event's RMS TDOA residual against its best plane wave over ``xy``, s: ``(E,)``."""
-    s = _slownesses(taus, xy)
-    iu, ju = np.triu_indices(len(xy), 1)
-    A = xy[ju] - xy[iu]
-    return np.array(
-        [np.sqrt(np.mean((A @ se - t[iu, ju]) ** 2)) for t, se in zip(taus, s, strict=True)]
-    )
+    return np.array([plane_wave_rms(t, xy) for t in taus])
 
 
 def _misfit(taus: list[np.ndarray], xy: np.ndarray) -> float:
