@@ -238,7 +238,7 @@ BAD_SESSIONS = {
     "missing_audio_file_key": ("session.toml", r"missing required key audio\.file"),
     "wrong_format": (
         "session.toml",
-        r"format: expected 'nlosloc-session/1', got 'nlosloc-session/2'",
+        r"format: expected 'nlosloc-session/1' or 'nlosloc-session/2', got 'nlosloc-session/9'",
     ),
     "array_collinear": ("session.toml", r"array\.positions: the microphones are collinear"),
 }

@@ -216,6 +216,7 @@ def test_what_the_session_saw_is_the_scans_hits_in_the_map_frame():
         poses=poses,
         scans=[scan],
         pose_at=lambda t: np.array([1.0 + 0.5 * t, 2.0, np.pi / 2]),
+        sensor_pose=lambda s: np.array([1.0 + 0.5 * s.t, 2.0, np.pi / 2]),
     )
     seen = seen_points(session)
     assert [t for t, _ in seen] == [0.0, 0.5, 1.0]

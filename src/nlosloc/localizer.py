@@ -310,7 +310,7 @@ def seen_points(session) -> list[tuple[float, np.ndarray]]:
     """What the session saw, in time order: ``(t, points (N, 2))`` of poses and scan hits, m."""
     out = [(float(t), session.poses[i : i + 1, 1:3]) for i, t in enumerate(session.poses[:, 0])]
     for s in session.scans:
-        pose = session.pose_at(s.t)
+        pose = session.sensor_pose(s)
         r = np.where(np.isfinite(s.ranges), s.ranges, np.nan)
         ang = pose[2] + s.angle_min + s.angle_increment * np.arange(len(r))
         ok = np.isfinite(r)
@@ -604,7 +604,7 @@ class Localizer:
             s = self.session
             loglik = log_camera(
                 scan,
-                s.pose_at(scan.t),
+                s.sensor_pose(scan),
                 s.max_range,
                 self.p_detect,
                 self.grid.xs,

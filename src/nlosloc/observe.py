@@ -212,15 +212,15 @@ def observe_session(
         with stage(timer, "mapping"):
             # every scan up to the event goes into the map (a per-frame cost)
             while nxt < len(depth) and depth[nxt].t <= an.t:
-                grid.update(depth[nxt], session.pose_at(depth[nxt].t), session.max_range)
+                grid.update(depth[nxt], session.sensor_pose(depth[nxt]), session.max_range)
                 nxt += 1
         with stage(timer, "perception"):
             latest = depth[nxt - 1] if nxt > 0 else (depth[0] if depth else None)
             if latest is not None and (
-                perceived is None or _moved(perceived_at, session.pose_at(latest.t), cfg)
+                perceived is None or _moved(perceived_at, session.sensor_pose(latest), cfg)
             ):
                 perceived = perceive(grid, range_noise=cfg.range_noise)
-                perceived_at = session.pose_at(latest.t)
+                perceived_at = session.sensor_pose(latest)
             occupied = grid.occupied_points(0.7)
             ob = _observe_event(session, an, perceived, latest, scans, occupied, cfg)
             if ob.walls and cfg.extension_reach > 0:
@@ -232,7 +232,7 @@ def observe_session(
     if occupancy is not None:
         with stage(timer, "mapping"):
             for sc in depth[nxt:]:
-                grid.update(sc, session.pose_at(sc.t), session.max_range)
+                grid.update(sc, session.sensor_pose(sc), session.max_range)
     return out
 
 
@@ -250,7 +250,7 @@ def _observe_event(
     walls, edges, pts = [], [], np.zeros((0, 2))
     if latest is not None:
         map_walls, map_edges = perceived.walls, perceived.edges
-        pose_s = session.pose_at(latest.t)
+        pose_s = session.sensor_pose(latest)
         sp, segs = scan_segments(latest, pose_s, range_noise=cfg.range_noise)
         pts = sp.map
         scan_edges = occluding_edges(
@@ -351,7 +351,7 @@ def _detections_near(session, scans, t: float, window: float) -> np.ndarray:
     out = []
     for s in scans:
         if t - window <= s.t <= t and s.detections is not None and len(s.detections):
-            out.append(robot_to_map(s.detections, session.pose_at(s.t)))
+            out.append(robot_to_map(s.detections, session.sensor_pose(s)))
     return np.vstack(out) if out else np.zeros((0, 2))
 
 

@@ -1,4 +1,7 @@
-"""SLAM poses: interpolation between the rows of ``poses.csv`` (t, x, y, yaw).
+"""SLAM poses and sensor mounts: interpolation and rigid transforms.
+
+Interpolation between the rows of ``poses.csv`` (t, x, y, yaw); the rigid transforms
+of a sensor frame (URDF-style ``xyz`` + ``rpy``) and of planar poses.
 
 Pure numeric; used by the session reader, the perception and the filter alike.
 """
@@ -63,3 +66,75 @@ def interpolate_pose(poses, t) -> np.ndarray:
         yaw = np.mod(a[:, 3] + w * dyaw + np.pi, 2.0 * np.pi) - np.pi
         out = np.column_stack([xy, yaw])
     return out[0] if scalar else out
+
+
+def rpy_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:
+    """Rotation of fixed-axis roll, pitch, yaw (URDF's ``rpy``, REP-103): ``Rz Ry Rx``.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(3, 3)``: a vector in the rotated (child) frame times it is the vector in the
+        parent frame.
+    """
+    cr, sr, cp, sp, cy, sy = (
+        np.cos(roll),
+        np.sin(roll),
+        np.cos(pitch),
+        np.sin(pitch),
+        np.cos(yaw),
+        np.sin(yaw),
+    )
+    rz = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
+    ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
+    rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
+    return rz @ ry @ rx
+
+
+def mount_points(points, mount) -> np.ndarray:
+    """Points in a sensor's frame, in the frame it is mounted in: ``R(rpy) p + xyz``.
+
+    Parameters
+    ----------
+    points : (N, 3) array_like
+        Metres, sensor frame.
+    mount : (6,) array_like
+        ``[x, y, z, roll, pitch, yaw]`` of the sensor frame in the parent (base) frame,
+        metres and radians.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(N, 3)`` metres, parent frame.
+    """
+    m = np.asarray(mount, dtype=float)
+    return np.asarray(points, dtype=float) @ rpy_matrix(*m[3:]).T + m[:3]
+
+
+def compose_planar(pose, local) -> np.ndarray:
+    """A planar pose composed with one given in its frame: ``pose ⊕ local``.
+
+    Parameters
+    ----------
+    pose : (3,) or (N, 3) array_like
+        ``[x, y, yaw]`` of a frame in its parent (e.g. the robot in the map), m, rad.
+    local : (3,) array_like
+        ``[x, y, yaw]`` of a child frame in that frame (e.g. a scanner on the robot).
+
+    Returns
+    -------
+    numpy.ndarray
+        The child frame in the parent, the shape of ``pose``; yaw wrapped to [-pi, pi).
+    """
+    p = np.asarray(pose, dtype=float)
+    lx, ly, lyaw = (float(v) for v in np.asarray(local, dtype=float))
+    c, s = np.cos(p[..., 2]), np.sin(p[..., 2])
+    yaw = np.mod(p[..., 2] + lyaw + np.pi, 2.0 * np.pi) - np.pi
+    return np.stack([p[..., 0] + c * lx - s * ly, p[..., 1] + s * lx + c * ly, yaw], axis=-1)
+
+
+def invert_planar(pose) -> np.ndarray:
+    """The inverse of a planar pose ``[x, y, yaw]``: ``compose_planar(pose, inv) == 0``."""
+    x, y, yaw = (float(v) for v in np.asarray(pose, dtype=float))
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([-(c * x + s * y), s * x - c * y, -yaw])

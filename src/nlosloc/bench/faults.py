@@ -71,7 +71,7 @@ def _false_detection(s: Session, rng, variants):
     for sc in s.scans:
         if sc.detections is None or not s.poses[0, 0] <= sc.t <= s.poses[-1, 0]:
             continue
-        local = map_to_robot(fake[None], s.pose_at(sc.t))[0]
+        local = map_to_robot(fake[None], s.sensor_pose(sc))[0]
         if local[0] > 0 and abs(np.arctan2(local[1], local[0])) < np.deg2rad(40.0):
             if np.hypot(*local) < s.max_range:
                 det = local + rng.normal(0.0, 0.05, 2)

@@ -15,6 +15,7 @@ import numpy as np
 
 from nlosloc.angles import wrap_angle
 from nlosloc.checks.finding import Finding
+from nlosloc.perception import robot_to_map
 
 
 def _overlap(a0: float, a1: float, b0: float, b1: float) -> float:
@@ -90,8 +91,9 @@ def check_audio_clock(
     (every lag fits alike).
     """
     lags = np.arange(-1.5, 1.5001, 0.05) if lags is None else np.asarray(lags, dtype=float)
-    frames = [
-        (float(sc.t), np.asarray(sc.detections, dtype=float).reshape(-1, 2))
+    m = np.asarray(session.scan_mount, dtype=float)[[0, 1, 5]]
+    frames = [  # detections in the robot's frame (from the scan's)
+        (float(sc.t), robot_to_map(np.asarray(sc.detections, dtype=float).reshape(-1, 2), m))
         for sc in session.scans
         if sc.detections is not None and len(sc.detections)
     ]

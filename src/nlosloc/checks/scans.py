@@ -132,7 +132,7 @@ def check_scans_against_poses(
         i = j
     informative, bad, flipped, gaps = 0, [], 0, []
     for a, b in pairs:
-        pa, pb = session.pose_at(a.t), session.pose_at(b.t)
+        pa, pb = session.sensor_pose(a), session.sensor_pose(b)
         odo = relative_pose(pa, pb)
         flip = relative_pose(pa * [1, 1, -1], pb * [1, 1, -1])
         src, dst = pts[id(b)], pts[id(a)]

@@ -1,4 +1,4 @@
-"""The validating session reader (``nlosloc-session/1``).
+"""The validating session reader (``nlosloc-session/1`` and ``/2``).
 
 Every number is checked at the reader against the range :class:`ReadLimits`
 allows, and every error is a :class:`~nlosloc.errors.SessionError` whose one
@@ -24,7 +24,8 @@ import soundfile as sf
 from nlosloc.configfile import as_finite, shown
 from nlosloc.errors import SessionError
 from nlosloc.io.files import input_file
-from nlosloc.io.session import SESSION_FORMAT, Scan, Session
+from nlosloc.io.session import SESSION_FORMAT_2, SESSION_FORMATS, Scan, Session
+from nlosloc.poses import compose_planar, invert_planar, mount_points
 
 
 @dataclass(frozen=True)
@@ -56,6 +57,9 @@ class ReadLimits:
         Most beams in one scan.
     max_nesting : int
         Deepest nesting of a JSON line (a scan line needs 3).
+    max_tilt : float
+        Largest roll or pitch of the scan's and the camera's frames, rad: their
+        beams and detections are a level slice (a camera-optical frame is not).
     """
 
     time: float = 1e10
@@ -69,6 +73,7 @@ class ReadLimits:
     min_duration: float = 0.1
     max_beams: int = 100_000
     max_nesting: int = 8
+    max_tilt: float = 0.1
 
 
 def _fail(file, msg):
@@ -126,17 +131,21 @@ def read_session(
     assert manifest is not None
     data = _read_toml(manifest)
     fmt = _req(data, "format", manifest, "")
-    if fmt != SESSION_FORMAT:
-        _fail(manifest, f"format: expected {SESSION_FORMAT!r}, got {fmt!r}")
+    if fmt not in SESSION_FORMATS:
+        want = " or ".join(repr(f) for f in SESSION_FORMATS)
+        _fail(manifest, f"format: expected {want}, got {fmt!r}")
+    v2 = fmt == SESSION_FORMAT_2
     audio_t = _req(data, "audio", manifest, "")
     array_t = _req(data, "array", manifest, "")
     camera_t = _req(data, "camera", manifest, "")
     env_t = data.get("environment", {})
+    scan_t = data.get("scan", {})
     for name, t in (
         ("audio", audio_t),
         ("array", array_t),
         ("camera", camera_t),
         ("environment", env_t),
+        ("scan", scan_t),
     ):
         if not isinstance(t, dict):
             _fail(manifest, f"[{name}]: expected a table")
@@ -145,7 +154,13 @@ def read_session(
         _fail(manifest, f"audio.file: expected a file name, got {audio_name!r}")
     t_lim = lim.time
     start = _number(audio_t.get("start_time", 0.0), manifest, "audio.start_time", -t_lim, t_lim)
-    array = _read_array(_req(array_t, "positions", manifest, "array."), manifest, lim)
+    array_mount = _mount(array_t, "array", manifest, v2, lim, level=False)
+    array = _read_array(_req(array_t, "positions", manifest, "array."), manifest, lim, array_mount)
+    channels = _channels(array_t, len(array), manifest, v2)
+    camera_mount = _mount(camera_t, "camera", manifest, v2, lim, level=True)
+    scan_mount = _mount(scan_t, "scan", manifest, v2, lim, level=True)
+    if scan_mount is None:  # the scan is the depth camera's slice unless said otherwise
+        scan_mount = camera_mount
     max_range = _number(
         _req(camera_t, "max_range", manifest, "camera."),
         manifest,
@@ -168,12 +183,16 @@ def read_session(
     warnings: list[tuple[str, str]] = []
     audio_file = input_file(root, audio_name, "audio file")
     assert audio_file is not None
-    audio, fs = _read_audio(audio_file, len(array), lim, warnings, remove_dc)
+    audio, fs = _read_audio(audio_file, len(array), lim, warnings, remove_dc, channels)
     poses_file = input_file(root, "poses.csv", "poses file")
     assert poses_file is not None
     poses = _read_poses(poses_file, lim)
     scans_file = input_file(root, "scans.jsonl", "scans file", required=False)
     scans = [] if scans_file is None else _read_scans(scans_file, lim)
+    zero = np.zeros(6)
+    camera_mount = zero if camera_mount is None else camera_mount
+    scan_mount = zero if scan_mount is None else scan_mount
+    _detections_to_scan_frame(scans, camera_mount, scan_mount)
     truth = None
     truth_file = input_file(root, "truth.csv", "truth file", required=False)
     if truth_file is not None:
@@ -182,7 +201,7 @@ def read_session(
         except SessionError as e:
             warnings.append(("truth-ignored", f"{e} (ignored: truth is for evaluation only)"))
     files = [p for p in (manifest, audio_file, poses_file, scans_file, truth_file) if p]
-    known = {"format", "audio", "array", "camera", "environment"}
+    known = {"format", "audio", "array", "camera", "environment", "scan"}
     meta = {k: v for k, v in data.items() if k not in known and isinstance(v, dict)}
     return Session(
         source=str(root),
@@ -199,6 +218,8 @@ def read_session(
         meta=meta,
         warnings=warnings,
         files=files,
+        scan_mount=scan_mount,
+        camera_mount=camera_mount,
     )
 
 
@@ -216,8 +237,82 @@ def _read_toml(path: Path) -> dict:
     raise AssertionError  # unreachable: _fail raises
 
 
-def _read_array(positions, manifest: Path, lim: ReadLimits) -> np.ndarray:
-    """Microphone positions ``(M, 3)``: finite, bounded, apart, not collinear in the plane."""
+def _mount(table: dict, name: str, manifest: Path, v2: bool, lim: ReadLimits, level: bool):
+    """``[name] pose = {xyz = [x, y, z], rpy = [roll, pitch, yaw]}`` as ``(6,)``, or None.
+
+    Version 2 only (in a version-1 file it would be silently ignored). ``level``: the
+    frame's roll and pitch must be within ``lim.max_tilt`` (a level slice).
+    """
+    if "pose" not in table:
+        return None
+    key = f"{name}.pose"
+    if not v2:
+        _fail(manifest, f"{key}: sensor mounts need format = {SESSION_FORMAT_2!r}")
+    pose = table["pose"]
+    if not isinstance(pose, dict) or set(pose) - {"xyz", "rpy"}:
+        _fail(manifest, f"{key}: expected a table {{xyz = [x, y, z], rpy = [roll, pitch, yaw]}}")
+    out = []
+    for part, bound in (("xyz", lim.array_extent), ("rpy", 2 * math.pi)):
+        v = pose.get(part, [0.0, 0.0, 0.0])
+        if not isinstance(v, list) or len(v) != 3:
+            _fail(manifest, f"{key}.{part}: expected 3 numbers, got {shown(v)}")
+        out += [_number(x, manifest, f"{key}.{part}[{i}]", -bound, bound) for i, x in enumerate(v)]
+    m = np.array(out)
+    if level and max(abs(m[3]), abs(m[4])) > lim.max_tilt:
+        _fail(
+            manifest,
+            f"{key}.rpy: roll {m[3]:.3g}, pitch {m[4]:.3g} rad: the {name}'s frame must be "
+            f"level (within {lim.max_tilt:g} rad): its beams and detections are a horizontal "
+            "slice; a camera-optical frame (z forward) is not, give the camera's body frame "
+            "(x forward, z up, REP-103)",
+        )
+    return m
+
+
+def _channels(table: dict, n_mics: int, manifest: Path, v2: bool):
+    """``[array] channels``: the file's channel (1-based) of each microphone, or None."""
+    if "channels" not in table:
+        return None
+    key = "array.channels"
+    if not v2:
+        _fail(manifest, f"{key}: a channel map needs format = {SESSION_FORMAT_2!r}")
+    ch = table["channels"]
+    if (
+        not isinstance(ch, list)
+        or not all(isinstance(c, int) and not isinstance(c, bool) and 1 <= c <= 1024 for c in ch)
+        or len(set(ch)) != len(ch)
+    ):
+        _fail(manifest, f"{key}: expected distinct channel numbers from 1, got {shown(ch)}")
+    if len(ch) != n_mics:
+        _fail(
+            manifest,
+            f"{key}: {len(ch)} channels for {n_mics} microphones in array.positions "
+            "(one channel per microphone, in the same order)",
+        )
+    return [c - 1 for c in ch]
+
+
+def _detections_to_scan_frame(scans: list[Scan], camera_mount, scan_mount) -> None:
+    """Move every detection from the camera's level frame into the scan's, in place."""
+    cam = np.asarray(camera_mount, dtype=float)[[0, 1, 5]]
+    sca = np.asarray(scan_mount, dtype=float)[[0, 1, 5]]
+    if np.array_equal(cam, sca):
+        return
+    rel = compose_planar(invert_planar(sca), cam)  # the camera's frame in the scan's
+    c, s = math.cos(rel[2]), math.sin(rel[2])
+    for sc in scans:
+        if sc.detections is not None and len(sc.detections):
+            d = sc.detections
+            sc.detections = np.column_stack(
+                [rel[0] + c * d[:, 0] - s * d[:, 1], rel[1] + s * d[:, 0] + c * d[:, 1]]
+            )
+
+
+def _read_array(positions, manifest: Path, lim: ReadLimits, mount=None) -> np.ndarray:
+    """Microphone positions ``(M, 3)`` in the base frame (``mount`` applied).
+
+    Finite, bounded, apart, not collinear in the horizontal plane.
+    """
     key = "array.positions"
     if not isinstance(positions, list) or not all(
         isinstance(p, list) and len(p) == 3 for p in positions
@@ -229,6 +324,8 @@ def _read_array(positions, manifest: Path, lim: ReadLimits) -> np.ndarray:
         for i, p in enumerate(positions)
     ]
     array = np.array(rows, dtype=float).reshape(-1, 3)
+    if mount is not None:
+        array = mount_points(array, mount)
     if len(array) < 3:
         _fail(manifest, f"{key}: expected at least 3 microphones, got {len(array)}")
     d = np.linalg.norm(array[:, None] - array[None], axis=-1)
@@ -273,16 +370,26 @@ def dc_offsets(audio: np.ndarray, sample: int = 20_000, significant: float = 0.1
     return offset if np.any(np.abs(offset) > significant * spread) else None
 
 
-def _read_audio(path: Path, n_mics: int, lim: ReadLimits, warnings: list, remove_dc: bool):
+def _read_audio(
+    path: Path, n_mics: int, lim: ReadLimits, warnings: list, remove_dc: bool, channels=None
+):
     try:
         audio, fs = sf.read(path, dtype="float32", always_2d=True)
     except (sf.LibsndfileError, RuntimeError, TypeError, ValueError) as e:
         _fail(path, f"unreadable audio: {e}")
-    if audio.shape[1] != n_mics:
+    if channels is not None:
+        if max(channels) >= audio.shape[1]:
+            _fail(
+                path,
+                f"array.channels names channel {max(channels) + 1}, the file has {audio.shape[1]}",
+            )
+        audio = np.ascontiguousarray(audio[:, channels])
+    elif audio.shape[1] != n_mics:
         _fail(
             path,
             f"expected {n_mics} channels (one per microphone in array.positions), "
-            f"got {audio.shape[1]}",
+            f"got {audio.shape[1]} (format 2's array.channels picks the microphones' "
+            "channels out of a file with more)",
         )
     lo, hi = lim.sample_rate
     if not lo <= fs <= hi:

@@ -1,7 +1,8 @@
 """A capture session in memory: :class:`Session` and its camera frames, :class:`Scan`.
 
 The file format (``nlosloc-session/1``) is defined in ``shared/spec/session-format.md``
-(mirrored in ``docs/session-format.md``); :mod:`.read` and :mod:`.write` carry it.
+(mirrored in ``docs/session-format.md``, with version 2's sensor mounts and channel map);
+:mod:`.read` reads both versions and :mod:`.write` writes them.
 """
 
 from __future__ import annotations
@@ -12,9 +13,15 @@ from pathlib import Path
 import numpy as np
 
 from nlosloc.errors import SessionError
+from nlosloc.poses import compose_planar
 from nlosloc.poses import interpolate_pose as _interpolate
 
 SESSION_FORMAT = "nlosloc-session/1"
+#: version 2: sensor mounts (``[array] pose``, ``[camera] pose``, ``[scan] pose``) and a
+#: channel map (``[array] channels``); version 1 is version 2 with every mount at the
+#: robot's origin and the file's channels in microphone order.
+SESSION_FORMAT_2 = "nlosloc-session/2"
+SESSION_FORMATS = (SESSION_FORMAT, SESSION_FORMAT_2)
 
 
 @dataclass
@@ -26,12 +33,15 @@ class Scan:
     t : float
         Session time, s.
     angle_min, angle_increment : float
-        Beam i points at ``angle_min + i * angle_increment`` in the robot frame, rad.
+        Beam i points at ``angle_min + i * angle_increment`` in the scan's frame, rad
+        (the robot frame when the scanner sits at the robot's origin, as in version 1).
     ranges : (B,) array
         Metres; NaN where the beam saw nothing within range (``null`` in the file).
     detections : (D, 2) array or None
-        Detected target positions in the robot frame, metres; None when the
-        camera gave no verdict for the frame.
+        Detected target positions in the scan's frame, metres (the reader moves them
+        there from the camera's); None when the camera gave no verdict for the frame.
+
+    A scan is placed in the map at :meth:`Session.sensor_pose`, never at the robot's pose.
     """
 
     t: float
@@ -76,6 +86,10 @@ class Session:
         message one line naming the file.
     files : list of Path
         The files it was read from (which no output may overwrite).
+    scan_mount, camera_mount : (6,) array
+        ``[x, y, z, roll, pitch, yaw]`` of the scan's and the camera's (level) frames in
+        the robot's base frame, m and rad; zeros: at the robot's origin (version 1).
+        ``array`` is already in the base frame (the reader applies ``[array] pose``).
     """
 
     audio: np.ndarray
@@ -92,6 +106,8 @@ class Session:
     source: str = "session"
     warnings: list[tuple[str, str]] = field(default_factory=list)
     files: list[Path] = field(default_factory=list)
+    scan_mount: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    camera_mount: np.ndarray = field(default_factory=lambda: np.zeros(6))
 
     def pose_at(self, t) -> np.ndarray:
         """Robot pose ``[x, y, yaw]`` at session time(s) ``t``, interpolated from ``poses``.
@@ -114,6 +130,15 @@ class Session:
             When a time lies outside the span that ``poses.csv`` covers.
         """
         return interpolate_pose(self.poses, t, f"{self.source}/poses.csv")
+
+    def sensor_pose(self, scan: Scan) -> np.ndarray:
+        """Pose ``[x, y, yaw]`` in the map of the frame ``scan`` is in, at its time.
+
+        The robot's pose at ``scan.t`` composed with :attr:`scan_mount`: where its beams
+        start and the axis its angles and detections are measured from.
+        """
+        m = np.asarray(self.scan_mount, dtype=float)
+        return compose_planar(self.pose_at(scan.t), [m[0], m[1], m[5]])
 
     @property
     def duration(self) -> float:

@@ -1,4 +1,9 @@
-"""The session writer (``nlosloc-session/1``): the simulator's output, a converter's target."""
+"""The session writer: the simulator's output, a converter's target.
+
+It writes ``nlosloc-session/1`` when every sensor sits at the robot's origin, else
+``nlosloc-session/2`` with the scan's and the camera's mounts (the array's positions are
+written in the base frame, with no mount of their own, and its channels in order).
+"""
 
 from __future__ import annotations
 
@@ -13,7 +18,8 @@ import soundfile as sf
 
 from nlosloc import __version__
 from nlosloc.io.files import check_replaceable, replace_folder
-from nlosloc.io.session import SESSION_FORMAT, Session
+from nlosloc.io.session import SESSION_FORMAT, SESSION_FORMAT_2, Session
+from nlosloc.poses import compose_planar, invert_planar
 
 
 def _toml_value(v) -> str:
@@ -47,6 +53,21 @@ def _toml_string(s: str) -> str:
 def _fmt(x: float) -> str:
     """Shortest text that reads back to the same float."""
     return repr(float(x))
+
+
+def _pose_value(m: np.ndarray) -> str:
+    """A mount ``(6,)`` as the TOML inline table ``{xyz = [...], rpy = [...]}``."""
+    xyz, rpy = (_toml_value([float(v) for v in part]) for part in (m[:3], m[3:]))
+    return f"{{xyz = {xyz}, rpy = {rpy}}}"
+
+
+def _scan_to_camera(d: np.ndarray, scan_m: np.ndarray, cam_m: np.ndarray) -> np.ndarray:
+    """Detections ``(D, 2)`` from the scan's level frame into the camera's (the file's)."""
+    if len(d) == 0 or np.array_equal(scan_m[[0, 1, 5]], cam_m[[0, 1, 5]]):
+        return d
+    rel = compose_planar(invert_planar(cam_m[[0, 1, 5]]), scan_m[[0, 1, 5]])
+    c, s = math.cos(rel[2]), math.sin(rel[2])
+    return np.column_stack([rel[0] + c * d[:, 0] - s * d[:, 1], rel[1] + s * d[:, 0] + c * d[:, 1]])
 
 
 def write_session(
@@ -98,8 +119,11 @@ def is_session_folder(folder: Path) -> bool:
 
 def _write_files(session: Session, out: Path, extra_files: dict) -> None:
     """The session's files in the (new, empty) folder ``out``."""
+    scan_m = np.asarray(session.scan_mount, dtype=float)
+    cam_m = np.asarray(session.camera_mount, dtype=float)
+    mounted = bool(np.any(scan_m) or np.any(cam_m))
     lines = [
-        f'format = "{SESSION_FORMAT}"',
+        f'format = "{SESSION_FORMAT_2 if mounted else SESSION_FORMAT}"',
         "",
         "[audio]",
         'file = "audio.wav"',
@@ -115,6 +139,9 @@ def _write_files(session: Session, out: Path, extra_files: dict) -> None:
     ]
     if session.p_detect is not None:
         lines.append(f"p_detect = {_fmt(session.p_detect)}")
+    if mounted:
+        lines.append(f"pose = {_pose_value(cam_m)}")
+        lines += ["", "[scan]", f"pose = {_pose_value(scan_m)}"]
     lines += ["", "[environment]", f"speed_of_sound = {_fmt(session.speed_of_sound)}"]
     meta = dict(session.meta)
     meta.setdefault("generator", {})
@@ -140,7 +167,8 @@ def _write_files(session: Session, out: Path, extra_files: dict) -> None:
                 "ranges": [None if not math.isfinite(r) else float(r) for r in s.ranges],
             }
             if s.detections is not None:
-                obj["detections"] = [{"x": float(x), "y": float(y)} for x, y in s.detections]
+                d = _scan_to_camera(np.asarray(s.detections, dtype=float), scan_m, cam_m)
+                obj["detections"] = [{"x": float(x), "y": float(y)} for x, y in d]
             fh.write(json.dumps(obj) + "\n")
 
     if session.truth is not None:

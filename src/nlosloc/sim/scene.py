@@ -63,6 +63,10 @@ class CameraConfig:
         Horizontal field of view, radians.
     yaw : float
         Optical axis in the robot frame, radians.
+    position : (2,) array
+        Where the camera sits on the robot, robot frame, metres (its scans and
+        detections are in a frame there, with the robot's axes: ``[scan]`` and
+        ``[camera] pose`` of the session).
     max_range : float
         Metres.
     p_detect : float
@@ -79,6 +83,7 @@ class CameraConfig:
 
     fov: float = np.deg2rad(87.0)
     yaw: float = 0.0
+    position: np.ndarray = field(default_factory=lambda: np.zeros(2))
     max_range: float = 6.0
     p_detect: float = 0.9
     range_noise: float = 0.01
@@ -572,6 +577,7 @@ def _camera(t: _Table) -> CameraConfig:
     return CameraConfig(
         fov=np.deg2rad(t.number("fov_deg", 87.0, lo=1.0, hi=360.0)),
         yaw=np.deg2rad(t.number("yaw_deg", 0.0, lo=-3600.0, hi=3600.0)),
+        position=_camera_position(t),
         max_range=t.number("max_range", 6.0, lo=0, lo_open=True, hi=100.0),
         p_detect=t.number("p_detect", 0.9, lo=0, hi=1),
         range_noise=t.number("range_noise", 0.01, lo=0, hi=10.0),
@@ -579,6 +585,13 @@ def _camera(t: _Table) -> CameraConfig:
         rate=t.number("rate", 10.0, lo=0, lo_open=True, hi=120.0),
         angle_increment=np.deg2rad(t.number("angle_increment_deg", 0.5, lo=0.01, hi=10.0)),
     )
+
+
+def _camera_position(t: _Table) -> np.ndarray:
+    pos = t.array("position", None, np.zeros(2))
+    if len(pos) != 2 or np.any(np.abs(pos) > 2.0):
+        t.fail("position", f"expected [x, y] within 2 m of the robot's origin, got {pos.tolist()}")
+    return np.asarray(pos, dtype=float)
 
 
 def _trajectory(t: _Table) -> Trajectory:

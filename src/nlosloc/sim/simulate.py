@@ -145,6 +145,8 @@ def simulate(scene: Scene, progress=None) -> Simulation:
     reported = _slam_poses(true_poses, pose_t, scene, rng_pose)
 
     scans = _scans(scene, world, rng_scan, rng_det)
+    mount = np.zeros(6)
+    mount[:2] = scene.camera.position
     session = Session(
         audio=audio.astype(np.float32),
         sample_rate=fs,
@@ -157,6 +159,8 @@ def simulate(scene: Scene, progress=None) -> Simulation:
         speed_of_sound=c,
         truth=np.array([[e.t, e.position[0], e.position[1]] for e in scene.events]),
         meta={"generator": {"scene": scene.name, "seed": scene.seed}},
+        scan_mount=mount,
+        camera_mount=mount.copy(),
     )
     return Simulation(scene=scene, session=session, events=records, true_poses=true_poses)
 
@@ -199,7 +203,11 @@ def _scans(scene: Scene, world: World, rng_scan, rng_det) -> list[Scan]:
     scans = []
     for t in times:
         x, y, yaw = scene.trajectory.pose(t)[0]
-        origin = np.array([x, y])
+        # the camera sits at cam.position on the robot, its axes the robot's
+        px, py = (float(v) for v in cam.position)
+        origin = np.array(
+            [x + np.cos(yaw) * px - np.sin(yaw) * py, y + np.sin(yaw) * px + np.cos(yaw) * py]
+        )
         ranges = ray_cast(
             origin, yaw + beams, world.faces_a, world.faces_b, max_range=cam.max_range
         )
