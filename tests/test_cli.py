@@ -5,13 +5,13 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-import tomllib
 
 import numpy as np
 import pytest
 import soundfile as sf
 
 from nlosloc import __version__
+from nlosloc._toml import tomllib
 from nlosloc.cli import main
 from nlosloc.io import read_session
 from nlosloc.sim.scene import builtin_scene_names, load_scene

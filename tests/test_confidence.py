@@ -10,11 +10,11 @@ fault cases (no scans, a corner beyond the camera's range).
 
 import copy
 import json
-import tomllib
 
 import numpy as np
 import pytest
 
+from nlosloc._toml import tomllib
 from nlosloc.checks.channels import check_channel_order, gcc_tdoas, plane_wave_rms
 from nlosloc.checks.clocks import check_clocks
 from nlosloc.checks.scans import check_scans_against_poses, icp, relative_pose

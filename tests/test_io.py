@@ -11,13 +11,13 @@ import json
 import math
 import re
 import shutil
-import tomllib
 from pathlib import Path
 
 import numpy as np
 import pytest
 import soundfile as sf
 
+from nlosloc._toml import tomllib
 from nlosloc.errors import SessionError
 from nlosloc.io import SESSION_FORMAT, ReadLimits, Scan, Session, read_session, write_session
 from nlosloc.io.files import OutputError

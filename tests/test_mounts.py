@@ -147,8 +147,7 @@ def test_mounted_session_writes_back_the_same(tmp_path):
 
 def _camera_off_origin(position):
     scene = load_scene("chamber:5")
-    import tomllib
-
+    from nlosloc._toml import tomllib
     from nlosloc.sim.scene import builtin_scene_text
 
     data = tomllib.loads(builtin_scene_text("chamber"))

@@ -326,8 +326,7 @@ def test_speed_of_sound_outside_air_is_accepted_when_forced(tmp_path):
 
 
 def test_scene_rates_durations_and_counts_are_bounded(tmp_path):
-    import tomllib
-
+    from nlosloc._toml import tomllib
     from nlosloc.errors import SceneError
     from nlosloc.sim.scene import builtin_scene_text, scene_from_dict
 

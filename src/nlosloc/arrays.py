@@ -16,11 +16,16 @@ uma8       6-mic ring, 43 mm, and one mic at the centre (6 + 1)   0.043
 ring8-49   8-mic ring, 49 mm                                      0.049
 ring8-100  8-mic ring, 100 mm (our reference rig)                 0.100
 ========== ===================================================== ==========
+
+:func:`preset` also takes the name of a real board (:mod:`nlosloc.boards`: its true
+geometry, in its channel order); ``nlosloc arrays`` lists them.
 """
 
 from __future__ import annotations
 
 import numpy as np
+
+from nlosloc.boards import boards
 
 
 def ring(count: int, radius: float, height: float = 1.0, offset: float = 0.0) -> np.ndarray:
@@ -80,7 +85,11 @@ def preset(name: str, height: float = 1.0) -> np.ndarray:
         return ring(8, 0.049, height)
     if name == "ring8-100":
         return ring(8, 0.100, height)
-    raise ValueError(f"array preset: expected one of {', '.join(preset_names())}, got {name!r}")
+    known = boards()
+    if name in known:
+        return known[name].positions + np.array([0.0, 0.0, height])
+    names = ", ".join([*preset_names(), *known])
+    raise ValueError(f"array preset: expected one of {names}, got {name!r}")
 
 
 def aperture(positions) -> float:

@@ -11,11 +11,11 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 import types
 import typing
 from pathlib import Path
 
+from nlosloc._toml import tomllib
 from nlosloc.errors import NlosError
 
 

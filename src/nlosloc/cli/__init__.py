@@ -7,6 +7,8 @@ Examples
     nlosloc localize sessions/chamber4 --out result.json --config my.toml
     nlosloc evaluate result.json sessions/chamber4
     nlosloc demo
+    nlosloc import rosbag run1 --out s1 --array respeaker-usb --array-frame respeaker_base
+    nlosloc arrays
 
 Exit status: 0 on success, 2 on bad input (a one-line message names the file
 and the problem), 1 on an unexpected internal error. The parser is in
@@ -27,6 +29,7 @@ _EXTRAS = {
     "distributed": "bench",
     "threadpoolctl": "bench",
     "pyroomacoustics": "bench",
+    "rosbags": "ros",
 }
 
 
@@ -37,6 +40,8 @@ def _command(name: str):
         from nlosloc.cli import simulate as mod
     elif name == "bench":
         from nlosloc.cli import bench as mod
+    elif name in ("import", "arrays"):
+        from nlosloc.cli import rigs as mod
     else:
         from nlosloc.cli import analyse as mod
     return getattr(mod, f"cmd_{name.replace('-', '_')}")

@@ -210,6 +210,8 @@ def build_parser() -> argparse.ArgumentParser:
     i.add_argument("--json", type=Path, default=None, help="also write the findings as JSON")
     i.add_argument("--format", choices=FIGURE_FORMATS, default="png", help="figure file format")
 
+    _add_rig_commands(sub)
+
     b = sub.add_parser(
         "bench",
         help="measure accuracy and speed against baselines and peers",
@@ -259,3 +261,134 @@ def build_parser() -> argparse.ArgumentParser:
     b.add_argument("--markdown", type=Path, default=None, help="write the tables as Markdown")
     b.add_argument("--plots", type=Path, default=None, help="folder for the figures")
     return p
+
+
+def _add_rig_commands(sub) -> None:
+    """``nlosloc import rosbag|files`` and ``nlosloc arrays``."""
+    im = sub.add_parser(
+        "import",
+        help="turn a real rig's recording (a ROS 2 bag, or a WAV and a trajectory) into a session",
+        description="Write a session (format 2: sensor mounts, base-frame array) from a "
+        "robot's recording. See docs/real-data.md for frames, clocks and channel orders.",
+        formatter_class=_Formatter,
+    )
+    isub = im.add_subparsers(dest="source", metavar="SOURCE", required=True)
+    rb = isub.add_parser(
+        "rosbag",
+        help="a ROS 2 bag (MCAP or sqlite3): audio, /tf or odometry, scans or depth, detections",
+        description="Topics are found by type when not named (one of each). Audio: "
+        "audio_common_msgs/AudioData (receive times; dropped chunks found from the sample "
+        "count and filled with zeros) or AudioDataStamped, with AudioInfo. Poses: map -> "
+        "base_link through /tf and /tf_static, or nav_msgs/Odometry. Scans: "
+        "sensor_msgs/LaserScan, or depth images (16UC1/32FC1 + CameraInfo). Detections: "
+        "vision_msgs/Detection3DArray or geometry_msgs/PoseArray, in any frame.",
+        epilog="examples:\n  nlosloc import rosbag run1 --out s1 --array respeaker-usb "
+        "--array-frame respeaker_base\n"
+        "  nlosloc import rosbag run2.mcap --out s2 --array mic.cfg --depth-topic "
+        "/camera/depth/image_rect_raw --max-range 5",
+        formatter_class=_Formatter,
+    )
+    rb.add_argument("bag", type=Path, help="the bag's folder (or its .mcap / .db3 file)")
+    rb.add_argument("--out", type=Path, required=True, help="session folder to write")
+    rb.add_argument("--force", action="store_true", help="replace an existing session folder")
+    _array_options(rb)
+    rb.add_argument(
+        "--array-frame", default=None, help="the array's TF frame (its mount on the base)"
+    )
+    for name, what in (
+        ("audio-topic", "AudioData or AudioDataStamped"),
+        ("audio-info-topic", "AudioInfo"),
+        ("scan-topic", "LaserScan"),
+        ("depth-topic", "depth Image (used instead of a LaserScan)"),
+        ("camera-info-topic", "the depth camera's CameraInfo"),
+        ("detections-topic", "Detection3DArray or PoseArray"),
+        ("odom-topic", "Odometry, instead of /tf"),
+    ):
+        rb.add_argument(f"--{name}", default=None, help=f"topic of the {what}")
+    rb.add_argument("--map-frame", default="map", help="REP-105's map frame")
+    rb.add_argument("--base-frame", default="base_link", help="the robot's base frame")
+    rb.add_argument("--sample-rate", type=float, default=None, help="Hz, without AudioInfo")
+    rb.add_argument(
+        "--stream-channels",
+        type=int,
+        default=None,
+        help="channels in the stream, without AudioInfo",
+    )
+    rb.add_argument(
+        "--sample-format", default=None, help="e.g. S16LE, S32LE, F32LE, without AudioInfo"
+    )
+    rb.add_argument("--max-range", type=float, default=None, help="camera range, m")
+    rb.add_argument("--pose-rate", type=float, default=50.0, help="Hz of the poses from /tf")
+
+    fi = isub.add_parser(
+        "files",
+        help="a WAV (e.g. arecord's), a SLAM trajectory (TUM, KITTI, CSV) and optional scans",
+        description="The trajectory's frame is the robot's base unless --camera-to-base says "
+        "otherwise: visual SLAM writes its camera's optical frame (z forward), which read as "
+        "the robot's is tilted 90 degrees; --camera-to-base optical re-expresses it as the "
+        "base's, with the map the base's first pose.",
+        epilog="example:\n  arecord -D hw:2 -c 6 -r 16000 -f S16_LE rec.wav\n"
+        "  nlosloc import files --audio rec.wav --audio-start 1734000000.2 --poses "
+        "orb.tum --camera-to-base optical --array respeaker-usb --out s1",
+        formatter_class=_Formatter,
+    )
+    fi.add_argument("--audio", type=Path, required=True, help="multichannel WAV (or FLAC)")
+    fi.add_argument(
+        "--audio-start",
+        required=True,
+        help="time of the first sample on the trajectory's clock, s; or 'poses': the "
+        "trajectory's first time",
+    )
+    fi.add_argument("--poses", type=Path, required=True, help="the trajectory")
+    fi.add_argument(
+        "--pose-format", choices=("tum", "kitti", "csv"), default="tum", help="its format"
+    )
+    fi.add_argument("--pose-times", type=Path, default=None, help="KITTI: one time per pose")
+    fi.add_argument(
+        "--camera-to-base",
+        default=None,
+        help="the trajectory's frame on the robot: 'optical', or 'x y z roll pitch yaw' "
+        "(default: the base itself)",
+    )
+    fi.add_argument("--scans", type=Path, default=None, help="scans.jsonl (session format)")
+    fi.add_argument("--max-range", type=float, default=6.0, help="camera range, m")
+    fi.add_argument("--out", type=Path, required=True, help="session folder to write")
+    fi.add_argument("--force", action="store_true", help="replace an existing session folder")
+    _array_options(fi)
+
+    ar = sub.add_parser(
+        "arrays",
+        help="list the microphone boards nlosloc knows, or print one's geometry",
+        description="Without NAME: the boards, their microphones and channels. With NAME (a "
+        "board, an ODAS .cfg or a pyroomacoustics .npy): its [array] table for a session, or "
+        "its ODAS blocks, or its pyroomacoustics matrix.",
+        epilog="examples:\n  nlosloc arrays\n  nlosloc arrays respeaker-usb\n"
+        "  nlosloc arrays uma16 --to odas > uma16.cfg\n"
+        "  nlosloc arrays my_odas.cfg --to toml",
+        formatter_class=_Formatter,
+    )
+    ar.add_argument("name", nargs="?", default=None, help="a board's name or a file")
+    ar.add_argument(
+        "--to",
+        choices=("toml", "odas", "pyroomacoustics"),
+        default="toml",
+        help="what to print",
+    )
+    ar.add_argument(
+        "--out", type=Path, default=None, help="write there (a .npy for pyroomacoustics)"
+    )
+
+
+def _array_options(p) -> None:
+    p.add_argument(
+        "--array",
+        required=True,
+        help="a board (nlosloc arrays lists them) or a file: [array] TOML, ODAS .cfg, "
+        "pyroomacoustics .npy",
+    )
+    p.add_argument(
+        "--channels",
+        default=None,
+        help="the stream's channel (1-based) of each microphone, e.g. 2,3,4,5 "
+        "(default: the board's map)",
+    )

@@ -14,13 +14,13 @@ from __future__ import annotations
 import csv
 import json
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import soundfile as sf
 
+from nlosloc._toml import tomllib
 from nlosloc.configfile import as_finite, shown
 from nlosloc.errors import SessionError
 from nlosloc.io.files import input_file

@@ -9,14 +9,15 @@ message naming the file, the key and what was expected.
 
 from __future__ import annotations
 
-import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 
 import numpy as np
 
+from nlosloc._toml import tomllib
 from nlosloc.arrays import preset, preset_names
+from nlosloc.boards import boards
 from nlosloc.configfile import read_toml, shown
 from nlosloc.errors import SceneError
 from nlosloc.sim.channels import ChannelConfig
@@ -547,7 +548,7 @@ def _array(t: _Table) -> np.ndarray:
     if layout == "custom":
         return t.array("positions", 3, required=True)
     if layout == "preset":
-        name = t.string("preset", choices=preset_names())
+        name = t.string("preset", choices=(*preset_names(), *boards()))
         if name is None:
             t.fail("preset", "missing required key for layout = 'preset'")
         return preset(str(name), t.number("height", 1.0, lo=0, hi=10.0))
