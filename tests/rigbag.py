@@ -27,7 +27,9 @@ OPTICAL = (-math.pi / 2, 0.0, -math.pi / 2)
 
 def _time(ts, t):
     sec = math.floor(t)
-    return ts.types["builtin_interfaces/msg/Time"](sec=int(sec), nanosec=int(round((t - sec) * 1e9)))
+    return ts.types["builtin_interfaces/msg/Time"](
+        sec=int(sec), nanosec=int(round((t - sec) * 1e9))
+    )
 
 
 def _header(ts, t, frame):
@@ -112,7 +114,16 @@ def write_bag(
         cam = np.asarray(session.scan_mount, dtype=float)
         statics = [_tf(ts, T0, "base_link", "respeaker_base", [0, 0, array_height], [0, 0, 0])]
         if depth:
-            statics.append(_tf(ts, T0, "base_link", "camera_depth_optical_frame", [cam[0], cam[1], 0.5], OPTICAL))
+            statics.append(
+                _tf(
+                    ts,
+                    T0,
+                    "base_link",
+                    "camera_depth_optical_frame",
+                    [cam[0], cam[1], 0.5],
+                    OPTICAL,
+                )
+            )
         else:
             statics.append(_tf(ts, T0, "base_link", "laser", [cam[0], cam[1], 0.3], [0, 0, cam[5]]))
         statics.append(

@@ -355,6 +355,10 @@ def _poses(tree, odom, opts: BagOptions, epoch: float, where: str) -> np.ndarray
         P = np.array(sorted(rows))
         keep = np.concatenate([[True], np.diff(P[:, 0]) > 0])
         return P[keep]
+    for f in (opts.map_frame, opts.base_frame):
+        if f not in tree.frames:
+            known = ", ".join(sorted(tree.frames)) or "none"
+            raise SessionError(f"{where}: poses: no frame {f!r} in /tf (frames: {known})")
     try:
         lo, hi = tree.span(opts.map_frame, opts.base_frame)
         if not np.isfinite(lo):
