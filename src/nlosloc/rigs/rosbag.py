@@ -212,7 +212,11 @@ def _read(reader, opts: BagOptions, where: str, report: ImportReport, progress) 
 
     tree = TransformTree()
     chunks, ctimes, info, stamped = [], [], None, None
-    scans_raw, depth_raw, cam_info, dets_raw, odom = [], [], None, [], []
+    cam_info = None
+    # the messages kept whole, by topic: scans, depth images, detections, odometry
+    kept: dict[str, list] = {
+        topics[k]: [] for k in ("scan", "depth", "detections", "odom") if topics[k]
+    }
     for k, (conn, t_ns, raw) in enumerate(reader.messages(connections=use)):
         msg = reader.deserialize(raw, conn.msgtype)
         top, t_recv = conn.topic, 1e-9 * t_ns
@@ -237,18 +241,15 @@ def _read(reader, opts: BagOptions, where: str, report: ImportReport, progress) 
             ctimes.append(_stamp(msg) if stamped else t_recv)
         elif top == topics["audio_info"] and info is None:
             info = msg
-        elif top == topics["scan"]:
-            scans_raw.append(msg)
-        elif top == topics["depth"]:
-            depth_raw.append(msg)
         elif top == topics["camera_info"] and cam_info is None:
             cam_info = msg
-        elif top == topics["detections"]:
-            dets_raw.append(msg)
-        elif top == topics["odom"]:
-            odom.append(msg)
+        elif top in kept:
+            kept[top].append(msg)
         if progress and (k % 500 == 0 or k + 1 == total):
             progress(k + 1, total)
+    scans_raw, depth_raw, dets_raw, odom = (
+        kept.get(topics[k] or "", []) for k in ("scan", "depth", "detections", "odom")
+    )
     report.counts = {
         "audio chunks": len(chunks),
         "scans": len(scans_raw) + len(depth_raw),
