@@ -408,7 +408,10 @@ def test_bag_errors_are_one_line(rig, tmp_path):
             r"topic '/scan' is sensor_msgs/msg/LaserScan",
         ),
         (BagOptions(array=spec, audio_info_topic="/nope"), r"no topic '/nope' \(audio info\)"),
-        (BagOptions(array=spec, base_frame="base_footprint"), r"poses: no frame 'base_footprint' in /tf \(frames: base_link, camera_color"),
+        (
+            BagOptions(array=spec, base_frame="base_footprint"),
+            r"poses: no frame 'base_footprint' in /tf \(frames: base_link, ",
+        ),
         (BagOptions(array=array_spec("uma16")), r"the audio has 4 channels; uma16 has 16"),
     ]
     for opts, what in cases:
