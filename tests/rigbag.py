@@ -49,6 +49,20 @@ def _tf(ts, t, parent, child, xyz, rpy):
     )
 
 
+def rig_session():
+    """The chamber as a small robot records it: a ReSpeaker USB at 16 kHz, the camera
+    (and laser) 0.12 m ahead of and 0.05 m right of the base's origin."""
+    from nlosloc._toml import tomllib
+    from nlosloc.sim.scene import builtin_scene_text, scene_from_dict
+    from nlosloc.sim.simulate import simulate
+
+    d = tomllib.loads(builtin_scene_text("chamber"))
+    d["camera"]["position"] = [0.12, -0.05]
+    d["array"] = {"layout": "preset", "preset": "respeaker-usb", "height": 1.0}
+    d["simulation"]["sample_rate"] = 16000
+    return simulate(scene_from_dict(d, "chamber-rig", position=5)).session
+
+
 def write_bag(
     session,
     path,

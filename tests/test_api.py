@@ -251,7 +251,7 @@ def test_the_docs_examples_run(tmp_path, monkeypatch, capsys):
 
     text = (Path(__file__).parents[1] / "docs" / "api.md").read_text()
     blocks = re.findall(r"```python\n(.*?)```", text, re.S)
-    assert len(blocks) == 3
+    assert len(blocks) == 4
     monkeypatch.chdir(tmp_path)
     scope: dict = {}
     exec(blocks[0], scope)  # noqa: S102 - the worked example, as a reader would run it
@@ -264,3 +264,11 @@ def test_the_docs_examples_run(tmp_path, monkeypatch, capsys):
     for item in sensor_items(scope["session"], scope["observations"]):
         r = scope["loc"].step(item)
     assert np.hypot(r.x - 2.0, r.y - 0.5) < 1.0  # near the edge, as the toy model says
+    # real rigs in: a bag written as a robot's drivers write theirs
+    from rigbag import rig_session, write_bag
+
+    write_bag(rig_session(), tmp_path / "run1")
+    exec(blocks[3], scope)  # noqa: S102
+    assert scope["session"].audio.shape[1] == 4
+    assert scope["report"].topics["audio"] == "/audio_raw"
+    assert (tmp_path / "s1" / "session.toml").is_file()

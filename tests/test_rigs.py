@@ -16,7 +16,6 @@ import numpy as np
 import pytest
 import soundfile as sf
 
-from nlosloc._toml import tomllib
 from nlosloc.boards import (
     board,
     boards,
@@ -36,9 +35,7 @@ from nlosloc.rigs.pcm import decode_pcm, encode_pcm
 from nlosloc.rigs.rosbag import BagOptions, read_bag
 from nlosloc.rigs.tf import TransformTree
 from nlosloc.rigs.trajectories import base_trajectory, read_trajectory
-from nlosloc.sim.scene import builtin_scene_text, scene_from_dict
-from nlosloc.sim.simulate import simulate
-from rigbag import OPTICAL, write_bag
+from rigbag import OPTICAL, rig_session, write_bag
 
 # --- PCM -------------------------------------------------------------------------------
 
@@ -342,17 +339,9 @@ def test_array_spec_resolves_a_stream():
 # --- bags ------------------------------------------------------------------------------
 
 
-def _rig_sim():
-    d = tomllib.loads(builtin_scene_text("chamber"))
-    d["camera"]["position"] = [0.12, -0.05]
-    d["array"] = {"layout": "preset", "preset": "respeaker-usb", "height": 1.0}
-    d["simulation"]["sample_rate"] = 16000
-    return simulate(scene_from_dict(d, "chamber-rig", position=5))
-
-
 @pytest.fixture(scope="module")
 def rig():
-    return _rig_sim().session
+    return rig_session()
 
 
 def _estimates(session):
