@@ -138,3 +138,11 @@ def invert_planar(pose) -> np.ndarray:
     x, y, yaw = (float(v) for v in np.asarray(pose, dtype=float))
     c, s = np.cos(yaw), np.sin(yaw)
     return np.array([-(c * x + s * y), s * x - c * y, -yaw])
+
+
+def planar_points(pose, points) -> np.ndarray:
+    """Points ``(N, 2)`` given in a planar frame ``pose = [x, y, yaw]``, in its parent."""
+    x, y, yaw = (float(v) for v in np.asarray(pose, dtype=float))
+    d = np.asarray(points, dtype=float).reshape(-1, 2)
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.column_stack([x + c * d[:, 0] - s * d[:, 1], y + s * d[:, 0] + c * d[:, 1]])

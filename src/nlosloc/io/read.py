@@ -25,7 +25,7 @@ from nlosloc.configfile import as_finite, shown
 from nlosloc.errors import SessionError
 from nlosloc.io.files import input_file
 from nlosloc.io.session import SESSION_FORMAT_2, SESSION_FORMATS, Scan, Session
-from nlosloc.poses import compose_planar, invert_planar, mount_points
+from nlosloc.poses import compose_planar, invert_planar, mount_points, planar_points
 
 
 @dataclass(frozen=True)
@@ -299,13 +299,9 @@ def _detections_to_scan_frame(scans: list[Scan], camera_mount, scan_mount) -> No
     if np.array_equal(cam, sca):
         return
     rel = compose_planar(invert_planar(sca), cam)  # the camera's frame in the scan's
-    c, s = math.cos(rel[2]), math.sin(rel[2])
     for sc in scans:
         if sc.detections is not None and len(sc.detections):
-            d = sc.detections
-            sc.detections = np.column_stack(
-                [rel[0] + c * d[:, 0] - s * d[:, 1], rel[1] + s * d[:, 0] + c * d[:, 1]]
-            )
+            sc.detections = planar_points(rel, sc.detections)
 
 
 def _read_array(positions, manifest: Path, lim: ReadLimits, mount=None) -> np.ndarray:

@@ -137,8 +137,10 @@ class Session:
         The robot's pose at ``scan.t`` composed with :attr:`scan_mount`: where its beams
         start and the axis its angles and detections are measured from.
         """
-        m = np.asarray(self.scan_mount, dtype=float)
-        return compose_planar(self.pose_at(scan.t), [m[0], m[1], m[5]])
+        m = np.asarray(self.scan_mount, dtype=float)[[0, 1, 5]]
+        pose = self.pose_at(scan.t)
+        # at the robot's origin (format 1): the robot's pose itself, bit for bit
+        return pose if not np.any(m) else compose_planar(pose, m)
 
     @property
     def duration(self) -> float:

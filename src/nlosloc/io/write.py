@@ -19,7 +19,7 @@ import soundfile as sf
 from nlosloc import __version__
 from nlosloc.io.files import check_replaceable, replace_folder
 from nlosloc.io.session import SESSION_FORMAT, SESSION_FORMAT_2, Session
-from nlosloc.poses import compose_planar, invert_planar
+from nlosloc.poses import compose_planar, invert_planar, planar_points
 
 
 def _toml_value(v) -> str:
@@ -65,9 +65,7 @@ def _scan_to_camera(d: np.ndarray, scan_m: np.ndarray, cam_m: np.ndarray) -> np.
     """Detections ``(D, 2)`` from the scan's level frame into the camera's (the file's)."""
     if len(d) == 0 or np.array_equal(scan_m[[0, 1, 5]], cam_m[[0, 1, 5]]):
         return d
-    rel = compose_planar(invert_planar(cam_m[[0, 1, 5]]), scan_m[[0, 1, 5]])
-    c, s = math.cos(rel[2]), math.sin(rel[2])
-    return np.column_stack([rel[0] + c * d[:, 0] - s * d[:, 1], rel[1] + s * d[:, 0] + c * d[:, 1]])
+    return planar_points(compose_planar(invert_planar(cam_m[[0, 1, 5]]), scan_m[[0, 1, 5]]), d)
 
 
 def write_session(
