@@ -19,10 +19,28 @@ def _channels(text):
 
 
 def _write(session, args, warnings) -> int:
-    from nlosloc.io import read_session, write_session
+    import shutil
+    import tempfile
+    from pathlib import Path
 
-    write_session(session, args.out, force=args.force)
-    s = read_session(args.out)  # what a localization will read: valid, or say why not
+    from nlosloc.errors import SessionError
+    from nlosloc.io import read_session, write_session
+    from nlosloc.io.files import replace_folder
+    from nlosloc.io.write import is_session_folder
+
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.import-", dir=out.parent))
+    try:
+        write_session(session, tmp / "s")
+        try:  # what a localization will read: valid, or nothing is left behind
+            s = read_session(tmp / "s")
+        except SessionError as e:
+            raise SessionError(f"{session.source}: {str(e).split(': ', 1)[-1]}") from None
+        replace_folder(tmp / "s", out, is_session_folder, args.force)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    s.source = str(out)
     for w in warnings:
         print(f"nlosloc: warning: {w}", file=sys.stderr)
     print(
