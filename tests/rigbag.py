@@ -49,9 +49,10 @@ def _tf(ts, t, parent, child, xyz, rpy):
     )
 
 
-def rig_session():
+def rig_session(duration: float | None = None, waypoints=None, speed: float = 0.3):
     """The chamber as a small robot records it: a ReSpeaker USB at 16 kHz, the camera
-    (and laser) 0.12 m ahead of and 0.05 m right of the base's origin."""
+    (and laser) 0.12 m ahead of and 0.05 m right of the base's origin; with
+    ``waypoints``, the robot drives them at ``speed`` (m/s) facing as in the chamber."""
     from nlosloc._toml import tomllib
     from nlosloc.sim.scene import builtin_scene_text, scene_from_dict
     from nlosloc.sim.simulate import simulate
@@ -60,6 +61,10 @@ def rig_session():
     d["camera"]["position"] = [0.12, -0.05]
     d["array"] = {"layout": "preset", "preset": "respeaker-usb", "height": 1.0}
     d["simulation"]["sample_rate"] = 16000
+    if duration is not None:
+        d["simulation"]["duration"] = duration
+    if waypoints is not None:
+        d["robot"] = {"waypoints": waypoints, "speed": speed, "yaw_deg": 25.0}
     return simulate(scene_from_dict(d, "chamber-rig", position=5)).session
 
 

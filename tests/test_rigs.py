@@ -467,6 +467,8 @@ def test_import_commands_one_line_each(rig, tmp_path):
             "respeaker-usb",
             "--channels",
             "2,3,4,5",
+            "--array-pose",
+            "0 0 1 0 0 0",
             "--out",
             str(tmp_path / "f"),
         ],
@@ -477,6 +479,7 @@ def test_import_commands_one_line_each(rig, tmp_path):
     f = read_session(tmp_path / "f")
     np.testing.assert_allclose(f.audio, rig.audio, atol=1e-7)
     np.testing.assert_allclose(f.poses, rig.poses, atol=1e-9)
+    np.testing.assert_allclose(f.array, rig.array, atol=1e-12)  # the board 1 m up
     # bad input: one line, exit 2
     r = subprocess.run(
         cmd
@@ -505,3 +508,21 @@ def test_import_commands_one_line_each(rig, tmp_path):
     r = subprocess.run(cmd + ["arrays", "respeaker-usb"], capture_output=True, text=True)
     assert r.returncode == 0
     assert "channels = [2, 3, 4, 5]" in r.stdout
+
+
+@pytest.mark.slow
+def test_moving_robot_bag_localizes_as_its_session(tmp_path):
+    """The robot drives 0.9 m at 0.3 m/s through the clicks: the poses come back through
+    map -> odom (1 Hz, drifting) -> base_link (50 Hz) at the importer's 50 Hz."""
+    rig = rig_session(duration=3.0, waypoints=[[0.0, 0.0], [0.8, 0.4]], speed=0.3)
+    assert np.hypot(*(rig.poses[-1, 1:3] - rig.poses[0, 1:3])) > 0.85
+    bag = write_bag(rig, tmp_path / "bag")
+    s, _ = read_bag(
+        bag, BagOptions(array=array_spec("respeaker-usb"), array_frame="respeaker_base")
+    )
+    # the imported poses are the session's, on the bag's clock (0.25 s into its second)
+    t = s.poses[:, 0]
+    np.testing.assert_allclose(s.poses[:, 1:3], rig.pose_at(t - 0.25)[:, :2], atol=1e-6)
+    e0, e1 = _estimates(rig), _estimates(s)
+    assert e0.shape == e1.shape == (3, 2)
+    assert np.max(np.hypot(*(e0 - e1).T)) < 0.05

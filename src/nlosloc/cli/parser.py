@@ -392,3 +392,9 @@ def _array_options(p) -> None:
         help="the stream's channel (1-based) of each microphone, e.g. 2,3,4,5 "
         "(default: the board's map)",
     )
+    p.add_argument(
+        "--array-pose",
+        default=None,
+        help="the array's frame on the robot: 'x y z roll pitch yaw' (m, rad; default: at "
+        "the base's origin, or the --array file's pose)",
+    )

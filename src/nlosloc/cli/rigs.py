@@ -18,6 +18,18 @@ def _channels(text):
         raise NlosError(f"--channels: expected numbers like 2,3,4,5, got {text!r}") from None
 
 
+def _pose(text):
+    if text is None:
+        return None
+    try:
+        vals = [float(v) for v in str(text).replace(",", " ").split()]
+    except ValueError:
+        vals = []
+    if len(vals) != 6 or not all(np.isfinite(vals)) or max(map(abs, vals)) > 10:
+        raise NlosError(f"--array-pose: expected six numbers x y z roll pitch yaw, got {text!r}")
+    return np.array(vals)
+
+
 def _write(session, args, warnings) -> int:
     import shutil
     import tempfile
@@ -58,7 +70,9 @@ def cmd_import(args) -> int:
     from nlosloc.rigs.arrayspec import array_spec
 
     check_replaceable(args.out, is_session_folder, args.force)  # fail before the work
-    spec = array_spec(args.array, _channels(args.channels))
+    if getattr(args, "array_frame", None) and args.array_pose is not None:
+        raise NlosError("--array-pose and --array-frame both place the array: give one")
+    spec = array_spec(args.array, _channels(args.channels), _pose(args.array_pose))
     if args.source == "files":
         from nlosloc.rigs.files import import_files
 
