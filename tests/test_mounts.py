@@ -248,3 +248,41 @@ def test_bad_mount_is_one_line_naming_the_key(tmp_path, case):
         read_session(tmp_path / "s")
     assert "\n" not in str(e.value)
     assert re.search(BAD_MOUNTS[case][2], str(e.value)), str(e.value)
+
+
+@pytest.mark.parametrize("axis_deg", [90.0, 180.0])
+def test_camera_fov_limits_the_no_detection_region_to_the_cameras_cone(axis_deg):
+    """A full-circle scan (a lidar) of a round room 3 m across, a camera of 60 deg looking
+    at ``axis_deg`` in the scan's frame (180: across the scan's seam at +-pi): the
+    no-detection likelihood covers the cells within 30 deg of that axis, no others."""
+    from nlosloc.io import Scan
+    from nlosloc.likelihood.visual import log_camera
+
+    n = 720
+    scan = Scan(0.0, -math.pi, 2 * math.pi / n, np.full(n, 3.0), np.zeros((0, 2)))
+    xs = ys = np.linspace(-2.5, 2.5, 101)
+    ll = log_camera(
+        scan, [0.0, 0.0, 0.0], 6.0, 0.9, xs, ys, fov=math.radians(60), axis=math.radians(axis_deg)
+    )
+    X, Y = np.meshgrid(xs, ys)
+    bearing = np.degrees(np.arctan2(Y, X))
+    off = np.abs((bearing - axis_deg + 180) % 360 - 180)
+    r = np.hypot(X, Y)
+    inside = (off < 29) & (r > 0.1) & (r < 2.9)
+    outside = (off > 31) & (r > 0.1)
+    assert np.all(ll[inside] == pytest.approx(math.log(0.1)))
+    assert np.all(ll[outside] == 0.0)
+
+
+def test_camera_fov_reads_writes_and_needs_format_2(tmp_path):
+    base = simulated_copy("chamber:5").session
+    s = copy.deepcopy(base)
+    s.camera_fov = math.radians(60)
+    write_session(s, tmp_path / "s")
+    assert "fov = " in (tmp_path / "s/session.toml").read_text()
+    assert read_session(tmp_path / "s").camera_fov == pytest.approx(math.radians(60))
+    p = tmp_path / "s/session.toml"
+    text = p.read_text().replace("nlosloc-session/2", "nlosloc-session/1")
+    p.write_text("\n".join(x for x in text.splitlines() if not x.startswith("pose = ")))
+    with pytest.raises(SessionError, match=r"camera\.fov: needs format = 'nlosloc-session/2'"):
+        read_session(tmp_path / "s")

@@ -374,7 +374,9 @@ def test_stamped_six_channel_depth_bag_localizes_as_its_session(rig, tmp_path):
     """AudioDataStamped, the ReSpeaker USB's 6 channels (F32LE), depth images in the
     camera's optical frame, sqlite3."""
     bag = write_bag(rig, tmp_path / "bag", storage="sqlite3", stream="usb6", depth=True)
-    opts = BagOptions(array=array_spec("respeaker-usb"), array_frame="respeaker_base")
+    opts = BagOptions(
+        array=array_spec("respeaker-usb"), array_frame="respeaker_base", camera_fov=1.5
+    )
     with pytest.raises(SessionError, match="depth images carry no range limit"):
         read_bag(bag, opts)
     opts.max_range = rig.max_range
@@ -383,6 +385,9 @@ def test_stamped_six_channel_depth_bag_localizes_as_its_session(rig, tmp_path):
     assert not rep.warnings
     np.testing.assert_allclose(s.audio, rig.audio, atol=1e-6)  # channels 2-5 of 6
     assert abs(s.start_time - 0.25) < 1e-6  # capture stamps
+    assert s.camera_fov == 1.5
+    # the detector's camera: its optical frame's forward axis, level, 0.5 m up
+    np.testing.assert_allclose(s.camera_mount, [0.12, -0.05, 0.5, 0, 0, 0], atol=1e-9)
     e0, e1 = _estimates(rig), _estimates(s)
     assert np.max(np.hypot(*(e0 - e1).T)) < 0.1
 

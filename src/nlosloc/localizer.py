@@ -610,6 +610,8 @@ class Localizer:
                 self.grid.xs,
                 self.grid.ys,
                 self.cfg.detection_sigma,
+                fov=s.camera_fov,
+                axis=float(s.camera_mount[5] - s.scan_mount[5]),
             )
         with stage(self.timer, "camera update"):
             if loglik is not None:

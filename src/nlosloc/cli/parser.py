@@ -318,6 +318,12 @@ def _add_rig_commands(sub) -> None:
         "--sample-format", default=None, help="e.g. S16LE, S32LE, F32LE, without AudioInfo"
     )
     rb.add_argument("--max-range", type=float, default=None, help="camera range, m")
+    rb.add_argument(
+        "--camera-fov-deg",
+        type=float,
+        default=None,
+        help="the camera's horizontal field of view, when narrower than the scan's",
+    )
     rb.add_argument("--pose-rate", type=float, default=50.0, help="Hz of the poses from /tf")
 
     fi = isub.add_parser(

@@ -30,6 +30,14 @@ def _pose(text):
     return np.array(vals)
 
 
+def _fov(deg):
+    if deg is None:
+        return None
+    if not 0 < deg <= 360:
+        raise NlosError(f"--camera-fov-deg: expected a number in (0, 360], got {deg:g}")
+    return float(np.deg2rad(deg))
+
+
 def _write(session, args, warnings) -> int:
     import shutil
     import tempfile
@@ -109,6 +117,7 @@ def cmd_import(args) -> int:
         sample_format=args.sample_format,
         max_range=args.max_range,
         pose_rate=args.pose_rate,
+        camera_fov=_fov(args.camera_fov_deg),
     )
     with Progress(transient=True, disable=not sys.stderr.isatty()) as bar:
         task = bar.add_task(f"reading {args.bag}", total=None)

@@ -169,6 +169,11 @@ def read_session(
         lim.max_range,
         True,
     )
+    fov = camera_t.get("fov")
+    if fov is not None:
+        if not v2:
+            _fail(manifest, f"camera.fov: needs format = {SESSION_FORMAT_2!r}")
+        fov = _number(fov, manifest, "camera.fov", 0, 2 * math.pi, True)
     p_detect = camera_t.get("p_detect")
     if p_detect is not None:
         p_detect = _number(p_detect, manifest, "camera.p_detect", 0, 1)
@@ -220,6 +225,7 @@ def read_session(
         files=files,
         scan_mount=scan_mount,
         camera_mount=camera_mount,
+        camera_fov=fov,
     )
 
 

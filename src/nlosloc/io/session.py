@@ -86,6 +86,9 @@ class Session:
         message one line naming the file.
     files : list of Path
         The files it was read from (which no output may overwrite).
+    camera_fov : float or None
+        The camera's horizontal field of view, rad (format 2's ``[camera] fov``), when
+        its view is narrower than the scan's; None: the scan's span.
     scan_mount, camera_mount : (6,) array
         ``[x, y, z, roll, pitch, yaw]`` of the scan's and the camera's (level) frames in
         the robot's base frame, m and rad; zeros: at the robot's origin (version 1).
@@ -108,6 +111,7 @@ class Session:
     files: list[Path] = field(default_factory=list)
     scan_mount: np.ndarray = field(default_factory=lambda: np.zeros(6))
     camera_mount: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    camera_fov: float | None = None
 
     def pose_at(self, t) -> np.ndarray:
         """Robot pose ``[x, y, yaw]`` at session time(s) ``t``, interpolated from ``poses``.

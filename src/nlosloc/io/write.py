@@ -119,7 +119,7 @@ def _write_files(session: Session, out: Path, extra_files: dict) -> None:
     """The session's files in the (new, empty) folder ``out``."""
     scan_m = np.asarray(session.scan_mount, dtype=float)
     cam_m = np.asarray(session.camera_mount, dtype=float)
-    mounted = bool(np.any(scan_m) or np.any(cam_m))
+    mounted = bool(np.any(scan_m) or np.any(cam_m) or session.camera_fov is not None)
     lines = [
         f'format = "{SESSION_FORMAT_2 if mounted else SESSION_FORMAT}"',
         "",
@@ -137,6 +137,8 @@ def _write_files(session: Session, out: Path, extra_files: dict) -> None:
     ]
     if session.p_detect is not None:
         lines.append(f"p_detect = {_fmt(session.p_detect)}")
+    if session.camera_fov is not None:
+        lines.append(f"fov = {_fmt(session.camera_fov)}")
     if mounted:
         lines.append(f"pose = {_pose_value(cam_m)}")
         lines += ["", "[scan]", f"pose = {_pose_value(scan_m)}"]

@@ -15,7 +15,15 @@ from nlosloc.perception import detectable_mask, robot_to_map
 
 
 def log_camera(
-    scan, pose, max_range: float, p_detect: float, xs, ys, detection_sigma: float = 0.1
+    scan,
+    pose,
+    max_range: float,
+    p_detect: float,
+    xs,
+    ys,
+    detection_sigma: float = 0.1,
+    fov: float | None = None,
+    axis: float | None = None,
 ) -> np.ndarray | None:
     """Log-likelihood of one camera frame over the grid.
 
@@ -33,6 +41,10 @@ def log_camera(
         Grid cell centres, m.
     detection_sigma : float
         Standard deviation of a detected position, m (per axis).
+    fov, axis : float, optional
+        The camera's field of view and optical axis in the scan's frame, rad, when
+        the scan is wider than the camera's view (a scanner beside the camera);
+        default the scan's span (:func:`~nlosloc.perception.detectable_mask`).
 
     Returns
     -------
@@ -51,5 +63,5 @@ def log_camera(
     if len(scan.ranges) < 2:
         # no depth profile: no region the frame can be said to have seen empty
         return None
-    mask = detectable_mask(scan, pose, max_range, xs, ys)
+    mask = detectable_mask(scan, pose, max_range, xs, ys, fov=fov, axis=axis)
     return np.where(mask, np.log(max(1.0 - p_detect, 1e-6)), 0.0)

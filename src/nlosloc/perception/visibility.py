@@ -11,11 +11,17 @@ from __future__ import annotations
 
 import numpy as np
 
+from nlosloc.angles import wrap_angle
 from nlosloc.perception._validate import PerceptionError, as_pose, as_positive, as_scan
 
 
-def _beams(scan, pose, max_range, fov):
-    """Kept beams: robot-frame angles ``(K,)``, reaches ``(K,)`` (m), pose, increment."""
+def _beams(scan, pose, max_range, fov, axis=None):
+    """Kept beams: robot-frame angles ``(K,)``, reaches ``(K,)`` (m), pose, increment.
+
+    With ``fov``, the beams within ``fov / 2`` of ``axis`` (the camera's optical axis
+    in the scan's frame; default the scan's centre), in increasing angle (a cone across
+    a full-circle scan's seam is rolled to be one run).
+    """
     amin, inc, r = as_scan(scan)
     p = as_pose(pose)
     rmax = as_positive(max_range, "max_range")
@@ -24,12 +30,16 @@ def _beams(scan, pose, max_range, fov):
     reach = np.where(np.isfinite(r), np.minimum(r, rmax), rmax)
     if fov is not None:
         f = as_positive(fov, "fov")
-        centre = amin + 0.5 * inc * (len(r) - 1)
-        keep = np.abs(ang - centre) <= 0.5 * f + 1e-9
+        centre = amin + 0.5 * inc * (len(r) - 1) if axis is None else float(axis)
+        keep = np.abs(wrap_angle(ang - centre)) <= 0.5 * f + 1e-9
         if np.count_nonzero(keep) < 2:
             raise PerceptionError(
                 f"fov: {f:g} rad keeps fewer than two beams of a scan spaced {inc:g} rad"
             )
+        if keep[0] and keep[-1] and not keep.all():  # the cone spans the scan's seam
+            j = int(np.flatnonzero(~keep)[-1]) + 1
+            ang = np.concatenate([ang[j:], ang[:j] + 2.0 * np.pi])
+            reach, keep = np.roll(reach, -j), np.roll(keep, -j)
         ang, reach = ang[keep], reach[keep]
     return ang, reach, p, inc
 
@@ -38,7 +48,9 @@ def _full_circle(ang: np.ndarray, inc: float) -> bool:
     return (ang[-1] - ang[0]) + inc >= 2.0 * np.pi - 1e-9
 
 
-def detectable_region(scan, pose, max_range: float, fov: float | None = None) -> np.ndarray:
+def detectable_region(
+    scan, pose, max_range: float, fov: float | None = None, axis: float | None = None
+) -> np.ndarray:
     """Polygon of the region the camera saw in a frame, map frame.
 
     Field of view ∩ visibility polygon of the scan ∩ max range: the sensor,
@@ -54,8 +66,11 @@ def detectable_region(scan, pose, max_range: float, fov: float | None = None) ->
     max_range : float
         Metres.
     fov : float, optional
-        Field of view of the detector, radians, centred on the scan; default
+        Field of view of the detector, radians, centred on ``axis``; default
         the scan's own span.
+    axis : float, optional
+        The detector's optical axis in the scan's frame, radians (a camera beside
+        a wider scanner); default the scan's centre.
 
     Returns
     -------
@@ -63,7 +78,7 @@ def detectable_region(scan, pose, max_range: float, fov: float | None = None) ->
         ``(K, 2)`` polygon vertices, metres (the sensor first, unless the scan
         covers the full circle).
     """
-    ang, reach, p, inc = _beams(scan, pose, max_range, fov)
+    ang, reach, p, inc = _beams(scan, pose, max_range, fov, axis)
     a = p[2] + ang
     ends = p[None, :2] + reach[:, None] * np.column_stack([np.cos(a), np.sin(a)])
     if _full_circle(ang, inc):
@@ -71,7 +86,9 @@ def detectable_region(scan, pose, max_range: float, fov: float | None = None) ->
     return np.vstack([p[None, :2], ends])
 
 
-def detectable_mask(scan, pose, max_range: float, xs, ys, fov: float | None = None) -> np.ndarray:
+def detectable_mask(
+    scan, pose, max_range: float, xs, ys, fov: float | None = None, axis: float | None = None
+) -> np.ndarray:
     """Which grid cell centres lie in the detectable region.
 
     Polar test: a cell at range ``rho`` and robot-frame bearing ``phi`` is
@@ -91,7 +108,7 @@ def detectable_mask(scan, pose, max_range: float, xs, ys, fov: float | None = No
         Cell centres along x, metres.
     ys : (ny,) array_like
         Cell centres along y, metres.
-    fov : float, optional
+    fov, axis : float, optional
         As in :func:`detectable_region`.
 
     Returns
@@ -99,7 +116,7 @@ def detectable_mask(scan, pose, max_range: float, xs, ys, fov: float | None = No
     numpy.ndarray
         ``(ny, nx)`` bool.
     """
-    ang, reach, p, inc = _beams(scan, pose, max_range, fov)
+    ang, reach, p, inc = _beams(scan, pose, max_range, fov, axis)
     xs = np.asarray(xs, dtype=float)
     ys = np.asarray(ys, dtype=float)
     for name, v in (("xs", xs), ("ys", ys)):

@@ -65,6 +65,9 @@ class BagOptions:
         Hz at which TF poses are sampled.
     depth_rows : int
         Rows either side of the horizon per column of a depth image.
+    camera_fov : float or None
+        The camera's horizontal field of view, rad, when its view is narrower than
+        the scan's (a laser beside the camera); None: the scan's span.
     pair_tolerance : float or None
         Largest gap, s, between a detection message and its camera frame
         (default: half the frames' median interval).
@@ -87,6 +90,7 @@ class BagOptions:
     max_range: float | None = None
     pose_rate: float = 50.0
     depth_rows: int = 4
+    camera_fov: float | None = None
     pair_tolerance: float | None = None
 
 
@@ -290,6 +294,7 @@ def _read(reader, opts: BagOptions, where: str, report: ImportReport, progress) 
         tree, scans_raw, depth_raw, cam_info, opts, epoch, where, report
     )
     _attach_detections(tree, scans, dets_raw, opts, epoch, scan_mount, where, report)
+    camera_mount = _camera_mount(tree, dets_raw, opts.base_frame, scan_mount)
     return Session(
         audio=audio,
         sample_rate=fs,
@@ -309,7 +314,8 @@ def _read(reader, opts: BagOptions, where: str, report: ImportReport, progress) 
         },
         source=where,
         scan_mount=scan_mount,
-        camera_mount=scan_mount.copy(),
+        camera_mount=camera_mount,
+        camera_fov=opts.camera_fov,
     )
 
 
@@ -454,6 +460,33 @@ def _depth_array(img, where: str) -> np.ndarray:
         )
     step = int(img.step) // width
     return d.reshape(int(img.height), step)[:, : int(img.width)]
+
+
+def _camera_mount(tree, dets_raw, base: str, scan_mount: np.ndarray) -> np.ndarray:
+    """The level frame of the detector's camera on the base.
+
+    Its position and the heading of its forward axis (x of a body frame, z of an
+    optical one); the scan's mount when the detections' frame is not fixed on the base
+    (e.g. ``map``).
+    """
+    if not dets_raw:
+        return scan_mount.copy()
+    frame = dets_raw[0].header.frame_id
+    try:
+        lo, _ = tree.span(base, frame)
+        if np.isfinite(lo):
+            return scan_mount.copy()
+        m = tree.static_mount(base, frame)
+    except ValueError:
+        return scan_mount.copy()
+    R = rpy_matrix(*m[3:])
+    if abs(R[2, 2]) > 0.9:  # z up: a body frame, x forward
+        fwd = R[:, 0]
+    elif abs(R[2, 1]) > 0.9:  # y vertical: an optical frame, z forward
+        fwd = R[:, 2]
+    else:
+        return scan_mount.copy()
+    return np.array([m[0], m[1], m[2], 0.0, 0.0, math.atan2(fwd[1], fwd[0])])
 
 
 def _attach_detections(tree, scans, dets_raw, opts, epoch, scan_mount, where, report):
