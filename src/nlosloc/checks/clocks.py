@@ -15,7 +15,7 @@ import numpy as np
 
 from nlosloc.angles import wrap_angle
 from nlosloc.checks.finding import Finding
-from nlosloc.perception import robot_to_map
+from nlosloc.poses import planar_points
 
 
 def _overlap(a0: float, a1: float, b0: float, b1: float) -> float:
@@ -93,7 +93,7 @@ def check_audio_clock(
     lags = np.arange(-1.5, 1.5001, 0.05) if lags is None else np.asarray(lags, dtype=float)
     m = np.asarray(session.scan_mount, dtype=float)[[0, 1, 5]]
     frames = [  # detections in the robot's frame (from the scan's)
-        (float(sc.t), robot_to_map(np.asarray(sc.detections, dtype=float).reshape(-1, 2), m))
+        (float(sc.t), planar_points(m, sc.detections))
         for sc in session.scans
         if sc.detections is not None and len(sc.detections)
     ]

@@ -6,7 +6,7 @@ file of every error; :mod:`.write` writes a session whole or not at all;
 :mod:`.files` writes every output atomically and confines every input to its folder.
 """
 
-from nlosloc.io.read import ReadLimits, read_session, read_truth
+from nlosloc.io.read import ReadLimits, read_scans, read_session, read_truth
 from nlosloc.io.session import SESSION_FORMAT, Scan, Session, interpolate_pose
 from nlosloc.io.write import write_session
 
@@ -16,6 +16,7 @@ __all__ = [
     "Scan",
     "Session",
     "interpolate_pose",
+    "read_scans",
     "read_session",
     "read_truth",
     "write_session",

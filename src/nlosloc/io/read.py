@@ -517,6 +517,11 @@ def read_truth(path: str | Path, limits: ReadLimits | None = None) -> np.ndarray
     return truth
 
 
+def read_scans(path: str | Path, limits: ReadLimits | None = None) -> list[Scan]:
+    """Frames of a ``scans.jsonl`` (the session format), validated; one-line errors."""
+    return _read_scans(Path(path), limits or ReadLimits())
+
+
 def _read_scans(path: Path, lim: ReadLimits) -> list[Scan]:
     try:
         with open(path, encoding="utf-8") as fh:

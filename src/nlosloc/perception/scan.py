@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from nlosloc.perception._validate import as_points, as_pose, as_scan
+from nlosloc.poses import planar_points
 
 
 def pose_to_matrix(pose) -> np.ndarray:
@@ -48,10 +49,7 @@ def robot_to_map(points, pose) -> np.ndarray:
     numpy.ndarray
         ``(N, 2)`` metres, map frame: ``p_map = R(yaw) p_robot + t``.
     """
-    p = as_points(points)
-    x, y, yaw = as_pose(pose)
-    c, s = np.cos(yaw), np.sin(yaw)
-    return np.column_stack([x + c * p[:, 0] - s * p[:, 1], y + s * p[:, 0] + c * p[:, 1]])
+    return planar_points(as_pose(pose), as_points(points))
 
 
 def map_to_robot(points, pose) -> np.ndarray:

@@ -14,8 +14,7 @@ import numpy as np
 import soundfile as sf
 
 from nlosloc.errors import SessionError
-from nlosloc.io import ReadLimits, Session
-from nlosloc.io.read import _read_scans
+from nlosloc.io import Session, read_scans
 from nlosloc.poses import mount_points
 from nlosloc.rigs.arrayspec import ArraySpec
 from nlosloc.rigs.trajectories import base_trajectory, read_trajectory
@@ -80,7 +79,7 @@ def import_files(
             f"{audio}: the audio ({start:.3f}-{end:.3f} s) and the trajectory "
             f"({span[0]:.3f}-{span[1]:.3f} s) do not overlap: another clock? (--audio-start)"
         )
-    sc = [] if scans is None else _read_scans(Path(scans), ReadLimits())
+    sc = [] if scans is None else read_scans(scans)
     return Session(
         audio=x,
         sample_rate=float(fs),

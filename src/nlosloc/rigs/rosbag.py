@@ -33,7 +33,7 @@ import numpy as np
 
 from nlosloc.errors import SessionError
 from nlosloc.io import Scan, Session
-from nlosloc.poses import mount_points, rpy_matrix
+from nlosloc.poses import invert_planar, mount_points, planar_points, rpy_matrix
 from nlosloc.rigs.arrayspec import ArraySpec
 from nlosloc.rigs.chunks import assemble
 from nlosloc.rigs.depth import depth_to_scan, fill_invalid
@@ -493,7 +493,7 @@ def _attach_detections(tree, scans, dets_raw, opts, epoch, scan_mount, where, re
     """Each detection message into the scan frame nearest in time (or a frame of its own)."""
     if not dets_raw:
         return
-    c, s = math.cos(scan_mount[5]), math.sin(scan_mount[5])
+    base_in_scan = invert_planar(scan_mount[[0, 1, 5]])
     ft = np.array([sc.t for sc in scans])
     tol = opts.pair_tolerance
     if tol is None:
@@ -509,8 +509,7 @@ def _attach_detections(tree, scans, dets_raw, opts, epoch, scan_mount, where, re
             except ValueError as e:
                 raise SessionError(f"{where}: detections: {e}") from None
             base = pts @ R[0].T + p[0]
-            d = base[:, :2] - scan_mount[:2]
-            loc = np.column_stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]])
+            loc = planar_points(base_in_scan, base[:, :2])
         else:
             loc = np.zeros((0, 2))
         t = t_abs - epoch
